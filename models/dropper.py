@@ -10,9 +10,12 @@ A dropper of unstretched length L is a planar chain (x sideways, y up) of n segm
   (retardation time tau_a); its mass mu l0 is lumped half to each end node;
 * a torsion spring k_T = EI / l0 (EI held fixed as n changes) at every interior node acts on the
   turning angle between neighbouring segments; two more, the paper's T(0) and T(n), act on the
-  angle between an end segment and its (vertical) fitting. Each has a small Kelvin-Voigt term
-  (tau_b) and a stress-free rest angle: the rest shape is a shallow bow (mid offset ``bow_ratio``
-  L, default L/500), the stated imperfection that lets sideways motion start;
+  angle between an end segment and its (vertical) fitting: the fitting's own rotational
+  stiffness k_f in series with the half segment of wire next to it, 1 / (l0 / (2 EI) + 1 / k_f)
+  (:func:`end_hinge_stiffness`; k_f held fixed as n changes, 2 EI / l0 for a rigid clamp). Each
+  has a small Kelvin-Voigt term (tau_b) and a stress-free rest angle: the rest shape is a shallow
+  bow (mid offset ``bow_ratio`` L, default L/500), the stated imperfection that lets sideways
+  motion start;
 * gravity, and quadratic air drag on the cross-flow velocity of every segment.
 
 Tension-only behaviour and bowing are not imposed: a chain whose ends come closer than its length
@@ -46,6 +49,11 @@ IntArray = npt.NDArray[np.int64]
 
 PAPER_EI_NM2 = 0.01112 * 180.0 / math.pi * 0.0357
 """EI = k_T l0 of the paper's Table II: 0.01112 N m/deg = 0.6371 N m/rad times 0.0357 m."""
+
+PAPER_FITTING_STIFFNESS_NM_RAD = 2.0 * 0.01112 * 180.0 / math.pi
+"""Rotational stiffness k_f of an end fitting that makes the paper's model exact: its T(0) = T(n)
+= k_T (0.6371 N m/rad) at 35.7 mm segments is k_f in series with the half segment next to the
+fitting, 1 / k_T = l0 / (2 EI) + 1 / k_f with EI = k_T l0, so k_f = 2 k_T = 1.274 N m/rad."""
 
 EN50318_DROPPER_STIFFNESS_N_M = 100_000.0
 """Axial stiffness of a whole dropper in the EN 50318 reference model."""
@@ -95,6 +103,10 @@ class DropperWire:
     air_density_kg_m3: float = 1.2
     bow_ratio: float = 1.0 / 500.0
     """Stress-free mid-offset of the rest shape divided by the length (the imperfection)."""
+    fitting_stiffness_nm_rad: float | None = PAPER_FITTING_STIFFNESS_NM_RAD
+    """Rotational stiffness k_f of each end fitting [N m/rad] (the same at both ends and for every
+    segment count); None clamps the wire rigidly. Default: the value implied by the paper's T(0)
+    (:data:`PAPER_FITTING_STIFFNESS_NM_RAD`); the paper gives no measurement of it."""
 
     def __post_init__(self) -> None:
         require_positive(self.mass_per_length_kg_m, "mass_per_length_kg_m")
@@ -113,6 +125,8 @@ class DropperWire:
             "bow_ratio",
             f"the mid offset must be in [0, L/2): bow_ratio in [0, 0.5), got {self.bow_ratio}",
         )
+        if self.fitting_stiffness_nm_rad is not None:
+            require_positive(self.fitting_stiffness_nm_rad, "fitting_stiffness_nm_rad")
         require(
             self.bow_ratio <= MAX_BOW_RATIO,
             "bow_ratio",
@@ -130,6 +144,26 @@ class DropperWire:
     def drag_n_s2_m3(self) -> float:
         """Quadratic drag per length and per squared cross-flow velocity, C_d rho d / 2."""
         return 0.5 * self.drag_coefficient * self.air_density_kg_m3 * self.diameter_m
+
+
+def end_hinge_stiffness(
+    segment_length_m: npt.ArrayLike, bending_stiffness_nm2: float, fitting_stiffness_nm_rad: float | None
+) -> FloatArray:
+    """Torsion spring between an end segment and its fitting [N m/rad], the paper's T(0) and T(n).
+
+    An interior hinge k_T = EI / l0 carries the curvature of one segment length; at an end the
+    angle theta between the end segment and the fitting turns over half a segment (from the
+    fitting to the segment's middle, curvature 2 theta / l0), so a rigid clamp is 2 EI / l0 (the
+    mirror-image condition of a clamped beam). A fitting that itself turns under a moment, with
+    stiffness k_f, sits in series: 1 / (l0 / (2 EI) + 1 / k_f). k_f is a property of the fitting,
+    so the chain converges to one continuum (a beam with elastic end restraints) as n grows.
+    Scaling the end springs like the interior ones (EI / l0) instead changes the restraint with
+    n and converges only to first order (docs/dropper.md, "Convergence").
+    """
+    half = 2.0 * bending_stiffness_nm2 / np.asarray(segment_length_m, dtype=float)
+    if fitting_stiffness_nm_rad is None:
+        return half
+    return 1.0 / (1.0 / half + 1.0 / fitting_stiffness_nm_rad)
 
 
 MAX_BOW_RATIO = 0.39
@@ -365,6 +399,11 @@ class Chain:
         self.k_axial = wire.axial_stiffness_for(lengths)
         self.k_seg = n * self.k_axial
         self.k_t = wire.bending_stiffness_nm2 / self.l0
+        self.hinge_stiffness = np.repeat(self.k_t[:, None], n + 1, axis=1)
+        """(n_droppers, n + 1) torsion springs: k_T inside, :func:`end_hinge_stiffness` at the ends."""
+        end = end_hinge_stiffness(self.l0, wire.bending_stiffness_nm2, wire.fitting_stiffness_nm_rad)
+        self.hinge_stiffness[:, 0] = end
+        self.hinge_stiffness[:, n] = end
         self.m_seg = wire.mass_per_length_kg_m * self.l0
         self.node_mass = np.empty((self.n_droppers, n + 1))
         self.node_mass[:] = self.m_seg[:, None]
@@ -438,7 +477,7 @@ class Chain:
         turn = np.angle(dp[:, 1:] * np.conj(dp[:, :-1]) * np.exp(-1j * self.rest_turn))
         return {
             "tension_n": self.k_seg[:, None] * (length - self.l0[:, None]),
-            "moment_nm": self.k_t[:, None] * turn,
+            "moment_nm": self.hinge_stiffness * turn,
             "length_m": length,
             "turn_rad": turn,
         }
@@ -447,7 +486,7 @@ class Chain:
         """Springs plus gravity of the chain (without any damping) [J]."""
         st = self.segment_state(z)
         axial = 0.5 * self.k_seg * np.sum((st["length_m"] - self.l0[:, None]) ** 2, axis=1)
-        bend = 0.5 * self.k_t * np.sum(st["turn_rad"] ** 2, axis=1)
+        bend = 0.5 * np.sum(self.hinge_stiffness * st["turn_rad"] ** 2, axis=1)
         grav = GRAVITY_M_S2 * np.sum(self.node_mass * z.imag, axis=1)
         return axial + bend + grav
 
@@ -482,11 +521,11 @@ class Chain:
         # bending: J^T K_theta J + sum G_s H_theta_s
         gx, gy = -dy / l2, dx / l2
         gvec = np.stack([gx, gy], -1)  # (B, n, 2)
-        kt = self.k_t[:, None]
-        diag = 2.0 * kt * np.ones((1, n))  # hinge s and s+1 around segment s (all k_T equal)
+        hinge = self.hinge_stiffness
+        diag = hinge[:, :-1] + hinge[:, 1:]  # hinges s and s + 1 around segment s
         outer = gvec[..., :, None] * gvec[..., None, :]
         hd[:, idx, idx] += diag[..., None, None] * outer
-        off = -kt * np.ones((1, n - 1))
+        off = -hinge[:, 1:-1]
         cross = gvec[:, :-1, :, None] * gvec[:, 1:, None, :]
         hd[:, idx[:-1], idx[1:]] += off[..., None, None] * cross
         hd[:, idx[1:], idx[:-1]] += off[..., None, None] * np.swapaxes(cross, -1, -2)
@@ -643,7 +682,7 @@ class ChainKernel:
 
         self.l0 = full(chain.l0, n)
         self.k_seg = full(chain.k_seg, n)
-        self.k_t = full(chain.k_t, n + 1)
+        self.k_t = np.ascontiguousarray(chain.hinge_stiffness.T)
         self.ca = wire.axial_retardation_s / dt
         self.cb = wire.bending_retardation_s / dt
         self.cm = full(dt * dt / chain.m_seg, n - 1, cplx)  # interior node masses
@@ -1081,6 +1120,7 @@ def _assemble(
 
 __all__ = [
     "PAPER_EI_NM2",
+    "PAPER_FITTING_STIFFNESS_NM_RAD",
     "Chain",
     "ChainKernel",
     "ChainSettings",
@@ -1088,6 +1128,7 @@ __all__ = [
     "DropperResult",
     "DropperWire",
     "bow_segment_angles",
+    "end_hinge_stiffness",
     "output_layout",
     "run_prescribed",
     "stable_time_step",

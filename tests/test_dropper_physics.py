@@ -7,7 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from models.dropper import Chain, ChainKernel, ChainSettings, DropperWire
+from models.dropper import (
+    PAPER_EI_NM2,
+    PAPER_FITTING_STIFFNESS_NM_RAD,
+    Chain,
+    ChainKernel,
+    ChainSettings,
+    DropperWire,
+    end_hinge_stiffness,
+)
 from models.line import GRAVITY_M_S2
 
 UNDAMPED = DropperWire(axial_retardation_s=0.0, bending_retardation_s=0.0, drag_coefficient=0.0)
@@ -110,6 +118,47 @@ def test_sideways_modes_of_a_taut_dropper_are_string_modes() -> None:
         assert abs(err) < 0.02, (k + 1, f, f_string[k])
         # bending and the clamped ends raise the modes slightly; the beaded chain lowers them
         assert -0.005 < err < 0.015
+
+
+def test_end_springs_are_the_fitting_in_series_with_half_a_segment() -> None:
+    k_t = 0.01112 * 180.0 / math.pi  # the paper's Table II, N m/rad
+    # the paper's model exactly: T(0) = T(n) = k_T at its 35.7 mm segments
+    paper = Chain([30 * 0.0357], DropperWire(), 30)
+    assert paper.hinge_stiffness[0] == pytest.approx(np.full(31, k_t), rel=1e-12)
+    assert PAPER_FITTING_STIFFNESS_NM_RAD == pytest.approx(2 * k_t, rel=1e-12)
+    # a rigid clamp is twice an interior hinge; finer chains tend to the fitting itself
+    l0 = np.array([0.04, 0.004, 4e-6])
+    assert end_hinge_stiffness(l0, PAPER_EI_NM2, None) == pytest.approx(2 * PAPER_EI_NM2 / l0, rel=1e-12)
+    fine = end_hinge_stiffness(l0, PAPER_EI_NM2, 0.5)
+    assert fine[-1] == pytest.approx(0.5, rel=1e-4)
+    assert np.all(np.diff(fine) > 0) and np.all(fine < 0.5)
+
+
+@pytest.mark.parametrize("fitting_nm_rad", [None, PAPER_FITTING_STIFFNESS_NM_RAD, 0.2])
+def test_end_moment_converges_to_the_beam_with_elastic_end_restraints(fitting_nm_rad: float | None) -> None:
+    """Ends shifted sideways by d, fittings vertical, no tension: M = (6 EI d / L^2) / (1 + 6 EI / (k_f L)).
+
+    The slope-deflection result for a beam whose end tangents turn by M / k_f against the
+    fittings (M = 6 EI d / L^2 when clamped). The chain converges to it at second order in the
+    segment length, which a fitting spring scaled like an interior hinge (EI / l0) would not.
+    """
+    length, d = 1.07, 1e-3
+    wire = DropperWire(mass_per_length_kg_m=1e-9, bow_ratio=0.0, fitting_stiffness_nm_rad=fitting_nm_rad)
+    ei = wire.bending_stiffness_nm2
+    flexibility = 0.0 if fitting_nm_rad is None else 6 * ei / (fitting_nm_rad * length)
+    exact = 6 * ei * d / length**2 / (1 + flexibility)
+    errors = []
+    for n in (10, 20, 40):
+        chain = Chain([length], wire, n)
+        bottom = np.array([d - 1j * length])
+        # bottom free vertically and unloaded: no tension, pure bending
+        z = chain.equilibrium(0j, bottom, bottom_load_n=0.0, guess=chain.rest_shape(np.zeros(1, complex), bottom))
+        moment = chain.segment_state(z)["moment_nm"][0]
+        assert -moment[-1] == pytest.approx(moment[0], rel=1e-6)  # double curvature (sign convention)
+        errors.append(abs(moment[0]) / exact - 1.0)
+    assert abs(errors[1]) < 0.01
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    assert np.all((3.5 < ratios) & (ratios < 4.5)), errors
 
 
 def test_energy_is_conserved_to_second_order() -> None:

@@ -94,22 +94,21 @@ def _run(n: int, factor: float) -> dict[str, tuple[float, float]]:
 
 @pytest.mark.slow
 def test_rig_converges_in_step_and_segments() -> None:
-    """Peak end force and sum(range^5): dt -> dt/2 and n = 30 -> 60 (docs/dropper.md)."""
+    """Peak and sum(range^5) of both end forces and the sensor: dt -> dt/2 and n = 30 -> 60 (and
+    60 -> 120) each change them by less than 3 % (docs/dropper.md, "Convergence")."""
     base = _run(30, 1.0)
     half = _run(30, 0.5)
     fine = _run(60, 1.0)
+    finer = _run(120, 1.0)
     for name in base:
-        peak, damage = base[name]
-        assert abs(half[name][0] / peak - 1) < 0.03
-        assert abs(half[name][1] / damage - 1) < 0.03
-        assert abs(half[name][1] / damage - 1) < 0.005  # measured 0.13 %
-        assert abs(fine[name][0] / peak - 1) < 0.03  # measured 0.7 %
-    # damage of the sensor force (what the paper measures) within 3 % from n = 30 to 60
-    assert abs(fine["sensor_force"][1] / base["sensor_force"][1] - 1) < 0.03
-    # the end-force damage is not: 5.7 %, the end fittings' bending boundary layer
-    # sqrt(EI / T) = 16 mm is not resolved by 36 mm segments (1.8 % from n = 60 to 120)
-    for name in ("top_force", "bottom_force"):
-        assert abs(fine[name][1] / base[name][1] - 1) < 0.08
+        for coarse, refined in ((base, half), (base, fine), (fine, finer)):
+            peak, damage = coarse[name]
+            assert abs(refined[name][0] / peak - 1) < 0.03, (name, coarse[name], refined[name])
+            assert abs(refined[name][1] / damage - 1) < 0.03, (name, coarse[name], refined[name])
+        # what the model reaches: step halving 0.1 %; the segment count converges at second
+        # order (measured -1.9 / -0.3 % on the end-force damage for 30 -> 60 -> 120)
+        assert abs(half[name][1] / base[name][1] - 1) < 0.005
+        assert abs(finer[name][1] / fine[name][1] - 1) < 0.5 * abs(fine[name][1] / base[name][1] - 1)
 
 
 def test_rig_command_writes_pngs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

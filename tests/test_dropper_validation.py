@@ -30,6 +30,9 @@ from models.dropper_rig import RigParameters
         ({"bow_ratio": -0.001}, "bow_ratio"),
         ({"bow_ratio": math.nan}, "bow_ratio"),
         ({"mass_per_length_kg_m": math.inf}, "mass_per_length_kg_m"),
+        ({"fitting_stiffness_nm_rad": 0.0}, "fitting_stiffness_nm_rad"),
+        ({"fitting_stiffness_nm_rad": -1.0}, "fitting_stiffness_nm_rad"),
+        ({"fitting_stiffness_nm_rad": math.inf}, "fitting_stiffness_nm_rad"),
     ],
 )
 def test_wire_rejects(kwargs: dict[str, float], field: str) -> None:
