@@ -211,6 +211,26 @@ def test_cancel_a_running_job_and_a_crash_fails_only_its_job(tmp_path: Path) -> 
         assert wait_for(c, small, ("succeeded", "failed"))["status"] == "succeeded"
 
 
+def test_a_crash_requeues_the_other_job_of_the_broken_pool(tmp_path: Path) -> None:
+    """Two jobs run; one worker is killed: its job fails, the other (its worker stopped by the
+    broken pool, not by its job) runs again and succeeds on its second attempt."""
+    with running(tmp_path) as server, server.client() as c:
+        victim = c.post("/v1/assessments", json={**EXAMPLE_ASSESSMENT, "train": {"speed_kmh": 260}}).json()["id"]
+        innocent = c.post("/v1/assessments", json={**EXAMPLE_ASSESSMENT, "train": {"speed_kmh": 250}}).json()["id"]
+        wait_running(c, victim, stage="catenary")
+        wait_running(c, innocent)
+        with sqlite3.connect(tmp_path / "jobs.sqlite3") as con:
+            pid = con.execute("SELECT worker_pid FROM jobs WHERE id=?", (victim,)).fetchone()[0]
+        os.kill(pid, signal.SIGKILL)
+        job = wait_for(c, victim, ("failed", "succeeded"), timeout_s=60)
+        assert job["status"] == "failed" and "died" in job["error"], job
+        job = wait_for(c, innocent, ("failed", "succeeded"))
+        assert job["status"] == "succeeded", job
+    with sqlite3.connect(tmp_path / "jobs.sqlite3") as con:
+        assert con.execute("SELECT attempt FROM jobs WHERE id=?", (innocent,)).fetchone()[0] == 2
+        assert con.execute("SELECT attempt FROM jobs WHERE id=?", (victim,)).fetchone()[0] == 1
+
+
 def test_ten_concurrent_submissions_all_complete(tmp_path: Path) -> None:
     import concurrent.futures
 
