@@ -923,6 +923,7 @@ def run_prescribed(
     reference_pull: ReferencePull | None = None,
     chunk_intervals: int = 128,
     v0: ComplexArray | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> DropperResult:
     """Step chains whose two end nodes follow prescribed positions (line mode).
 
@@ -935,7 +936,8 @@ def run_prescribed(
     ``end_motion(first_step, count, b)`` returns the prescribed end positions (and their
     increments) of the first b droppers at steps first_step + 1 ... first_step + count. With
     ``clamps`` (and ``reference_pull``), the ends follow them plus the clamp correction of
-    :class:`ClampCompliance`.
+    :class:`ClampCompliance`. ``progress(fraction)`` is called after every chunk with the share
+    of the dropper-steps done (an exception it raises stops the run and propagates).
     """
     require((clamps is None) == (reference_pull is None), "clamps", "clamps and reference_pull go together")
     t_wall = time.perf_counter()
@@ -1040,6 +1042,8 @@ def run_prescribed(
             udelta_all[:, :active] = udelta
         out += count // k_out
         step += count
+        if progress is not None:
+            progress(float(np.minimum(steps, step).sum() / steps.sum()))
     n_samples = n_int_k + 1
     for name in names:
         for b in range(bsz):

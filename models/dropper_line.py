@@ -28,8 +28,8 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, fields, replace
 from multiprocessing import get_context
 from pathlib import Path
@@ -260,6 +260,7 @@ def _simulate_group(
     windows: tuple[FloatArray, FloatArray],
     clamps: ClampCompliance | None,
     fem_stiffness_n_m: float,
+    progress: Callable[[float], None] | None = None,
 ) -> DropperResult:
     """One batch (runs in the caller or in a worker process); ``windows``: (start, end) [s]."""
     start, end = windows
@@ -299,9 +300,12 @@ def _simulate_group(
             clamps=clamps.take(order),
             reference_pull=ends.pull,
             v0=v0,
+            progress=progress,
         )
     else:
-        res = run_prescribed(chain, dt, n_steps[order], z0, ends, settings, s_start, droppers[order], v0=v0)
+        res = run_prescribed(
+            chain, dt, n_steps[order], z0, ends, settings, s_start, droppers[order], v0=v0, progress=progress
+        )
     note = (
         "clamps: the FEM record plus the wires' local compliance (clamp mass, 2 sqrt(T rho), T (1/a + 1/b))"
         if clamps is not None
@@ -369,6 +373,41 @@ def _concatenate(parts: list[DropperResult], wall: float) -> DropperResult:
     return DropperResult(**out)  # type: ignore[arg-type]
 
 
+class _Stopped(Exception):
+    """A worker's batch stopped because the caller's progress callback raised."""
+
+
+_SHARED: dict[str, Any] = {}
+"""In a batch worker process: the caller's shared progress slots and stop flag."""
+
+
+def _attach_shared(shares: Any, stop: Any) -> None:
+    """Pool initializer: shared memory is handed to a worker when it starts (inheritance)."""
+    _SHARED["shares"], _SHARED["stop"] = shares, stop
+
+
+def _simulate_group_shared(
+    slot: int,
+    cat: _Record,
+    droppers: IntArray,
+    wire: DropperWire,
+    settings: ChainSettings,
+    windows: tuple[FloatArray, FloatArray],
+    clamps: ClampCompliance | None,
+    fem_stiffness_n_m: float,
+) -> DropperResult:
+    """:func:`_simulate_group` in a worker process, its progress in ``shares[slot]`` (shared
+    memory the caller reads); stops at the next chunk once the caller sets ``stop``."""
+    shares, stop = _SHARED["shares"], _SHARED["stop"]
+
+    def progress(fraction: float) -> None:
+        shares[slot] = fraction
+        if stop.value:
+            raise _Stopped
+
+    return _simulate_group(cat, droppers, wire, settings, windows, clamps, fem_stiffness_n_m, progress)
+
+
 def _split_groups(lengths: FloatArray, workers: int) -> list[IntArray]:
     """Droppers split into ``workers`` batches of similar length (so of similar time step)."""
     order = np.argsort(-lengths, kind="stable")
@@ -383,6 +422,7 @@ def simulate_line(
     window: LineWindow | None = None,
     line: Line | None = None,
     workers: int = 1,
+    progress: Callable[[float], None] | None = None,
 ) -> DropperResult:
     """Multibody load histories of the droppers of a catenary run (the service's entry point).
 
@@ -391,6 +431,8 @@ def simulate_line(
     simulated; when given, the clamps yield to the chain's extra pull through the wires'
     local impedance (:func:`clamp_compliance`), otherwise they follow the record rigidly.
     ``workers`` > 1 runs that many batches (split by dropper length) in parallel processes.
+    ``progress(fraction)`` is called as the batches advance (about every 0.1 s of wall time); an
+    exception it raises (a cancelled job) stops every batch within a chunk and propagates.
     Deterministic for given inputs and ``workers``.
     """
     t0 = time.perf_counter()
@@ -414,22 +456,61 @@ def simulate_line(
         return None if clamps_all is None else clamps_all.take(sel)
 
     if len(groups) == 1:
-        parts = [_simulate_group(arrays, idx, wire, settings, (start, end), group_clamps(idx), k_fem)]
+        parts = [_simulate_group(arrays, idx, wire, settings, (start, end), group_clamps(idx), k_fem, progress)]
         positions = [np.arange(idx.size)]
     else:
-        with ProcessPoolExecutor(max_workers=len(groups), mp_context=get_context("fork")) as pool:
-            futures = [
-                pool.submit(
-                    _simulate_group, arrays, idx[g], wire, settings, (start[g], end[g]), group_clamps(idx[g]), k_fem
-                )
-                for g in groups
-            ]
-            parts = [f.result() for f in futures]
+        parts = _run_groups(arrays, idx, groups, wire, settings, (start, end), group_clamps, k_fem, progress)
         positions = groups
     res = _concatenate(parts, time.perf_counter() - t0)
     back = np.argsort(np.concatenate(positions))
     res = _take(res, back)
     return replace(res, wall_s=time.perf_counter() - t0)
+
+
+def _run_groups(
+    arrays: _Record,
+    idx: IntArray,
+    groups: list[IntArray],
+    wire: DropperWire,
+    settings: ChainSettings,
+    windows: tuple[FloatArray, FloatArray],
+    group_clamps: Callable[[IntArray], ClampCompliance | None],
+    k_fem: float,
+    progress: Callable[[float], None] | None,
+) -> list[DropperResult]:
+    """The batches in parallel worker processes, their progress read from shared memory."""
+    start, end = windows
+    ctx = get_context("fork")
+    shares, stop = ctx.Array("d", len(groups), lock=False), ctx.Value("b", 0, lock=False)
+    weight = np.array([np.sum(end[g] - start[g]) for g in groups])
+    weight = weight / weight.sum()
+    with ProcessPoolExecutor(
+        max_workers=len(groups), mp_context=ctx, initializer=_attach_shared, initargs=(shares, stop)
+    ) as pool:
+        futures = [
+            pool.submit(
+                _simulate_group_shared,
+                k,
+                arrays,
+                idx[g],
+                wire,
+                settings,
+                (start[g], end[g]),
+                group_clamps(idx[g]),
+                k_fem,
+            )
+            for k, g in enumerate(groups)
+        ]
+        pending: set[Future[DropperResult]] = set(futures)
+        try:
+            while pending:
+                _, pending = wait(pending, timeout=0.1)
+                if progress is not None:
+                    progress(float(np.dot(weight, np.asarray(shares[:]))))
+        except BaseException:
+            stop.value = 1  # the batches end at their next chunk; the pool then shuts down
+            raise
+        return [f.result() for f in futures]
 
 
 # --------------------------------------------------------------------------------------------

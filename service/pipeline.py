@@ -74,7 +74,14 @@ def stage_droppers(
     report("droppers", 0.0)
     settings = dataclasses.replace(LINE_SETTINGS, n_segments=a.dropper_segments)
     workers = max(1, min(workers, indices.size))
-    mb = simulate_line(cat, droppers=indices, settings=settings, line=a.line, workers=workers)
+    mb = simulate_line(
+        cat,
+        droppers=indices,
+        settings=settings,
+        line=a.line,
+        workers=workers,
+        progress=lambda f: report("droppers", f),
+    )
     report("droppers", 1.0)
     return mb
 

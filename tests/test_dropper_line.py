@@ -125,6 +125,33 @@ def test_workers_give_the_same_result(catenary) -> None:
     assert np.array_equal(one.top_force_n, again.top_force_n, equal_nan=True)
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_progress_is_reported_and_a_raising_callback_stops_the_run(catenary, workers: int) -> None:
+    short = _shortened(catenary, 0.6)
+    sel = [0, 1, 2, 3]
+    seen: list[float] = []
+    res = simulate_line(short, sel, line=EN50318_LINE, workers=workers, progress=seen.append)
+    assert len(seen) >= 3
+    assert all(0.0 <= f <= 1.0 for f in seen) and seen == sorted(seen)
+    assert seen[-1] == pytest.approx(1.0)
+    plain = simulate_line(short, sel, line=EN50318_LINE, workers=workers)
+    assert np.array_equal(res.top_force_n, plain.top_force_n, equal_nan=True)  # watching changes nothing
+
+    class Cancelled(Exception):
+        pass
+
+    calls: list[float] = []
+
+    def cancel_early(fraction: float) -> None:
+        calls.append(fraction)
+        if fraction > 0.1:
+            raise Cancelled
+
+    with pytest.raises(Cancelled):
+        simulate_line(short, sel, line=EN50318_LINE, workers=workers, progress=cancel_early)
+    assert calls[-1] < 1.0  # it stopped before the end
+
+
 def _shortened(catenary, t_end: float):
     keep = catenary.time_s <= t_end
     return replace(
