@@ -54,12 +54,14 @@ FROM python AS deps
 # Copied by content: a change elsewhere in pyproject.toml (version, tool settings) or in the
 # sources leaves these files, and so the install below, as cached.
 COPY --from=meta /tmp/requirements.txt /tmp/build-requirements.txt /tmp/
+# The pinned versions (scripts/update-constraints.sh): the same dependencies in every build.
+COPY constraints.txt /tmp/
 
 # Runtime dependencies (without pip and setuptools afterwards); the package itself is not in this
 # venv but in /opt/dropperlife/lib, found through a .pth file.
 RUN set -eux; \
     python3 -m venv /opt/venv; \
-    /opt/venv/bin/pip install -r /tmp/requirements.txt; \
+    /opt/venv/bin/pip install -r /tmp/requirements.txt -c /tmp/constraints.txt; \
     /opt/venv/bin/pip uninstall -y pip setuptools; \
     site=$(/opt/venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])'); \
     echo /opt/dropperlife/lib > "$site/dropperlife.pth"
