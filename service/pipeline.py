@@ -233,7 +233,10 @@ def _warnings(
         longest = max(slack, key=lambda r: r["slack_time_s"])
         out.append(
             f"{len(slack)} of {len(table)} droppers go slack in the passage (longest: {longest['id']}, "
-            f"{longest['slack_time_s']:.3f} s); their loads on re-tightening come from the multibody model"
+            f"{longest['slack_time_s']:.3f} s); their loads on re-tightening come from the multibody model, "
+            "and a single passage's damage of such a dropper depends on the phase of its sideways swing when "
+            "it snaps tight (a 1 % change of the dropper's bending stiffness moves some by 30-50 %): read "
+            "per-dropper values as one draw of that spread (docs/dropper.md, Convergence)"
         )
     for c in contact:
         if c["contact_loss_pct"] > 0:

@@ -160,6 +160,7 @@ def test_reference_assessment_over_http(reference: dict[str, Any]) -> None:
     stats = job["summary"]["contact_force"][0]
     assert 110 <= stats["mean_n"] <= 120 and 32 <= stats["std_n"] <= 40  # the EN 50318 ranges at 300 km/h
     assert any("illustrative" in w for w in job["summary"]["warnings"])
+    assert any("one draw of that spread" in w for w in job["summary"]["warnings"])  # every dropper goes slack
     for name, resp in reference["plots"].items():
         assert resp.status_code == 200 and resp.headers["content-type"] == "image/png", name
         assert resp.content.startswith(PNG) and len(resp.content) > 5000, name
