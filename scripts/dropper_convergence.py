@@ -45,7 +45,9 @@ def rig_row(n: int, step_factor: float) -> dict[str, float]:
         row[f"{name} peak [N]"] = float(history.max())
         row[f"{name} sum r^5"] = damage_measure(history)
     for name in ("top_moment", "bottom_moment"):
-        row[f"{name} peak [N m]"] = float(np.abs(result.peak_history(name)).max())
+        history = result.peak_history(name)
+        row[f"{name} peak [N m]"] = float(np.abs(history).max())
+        row[f"{name} sum r^5"] = damage_measure(history)
     return row
 
 

@@ -244,6 +244,13 @@ def _warnings(
                 f"pantograph {c['pantograph']}: contact loss {c['contact_loss_pct']:.2f} % of the time in the "
                 "analysis section"
             )
+    if a.fatigue.use_moments and a.dropper_segments < 120:
+        out.append(
+            f"bending stress from the end moments with {a.dropper_segments} segments per dropper: the moment "
+            "peaks converge, their cycles do not yet (in the paper's rig the moments' sum of range^5 grows by "
+            "73 % from 30 to 60 segments and 27 % from 60 to 120), so bending damage is underestimated; "
+            "options.dropper_segments = 120 gets within about 10 %"
+        )
     if cat.static_presag_error_m > 1e-3:
         out.append(f"static contact wire {1000 * cat.static_presag_error_m:.1f} mm off the requested pre-sag")
     if a.fatigue.curve.illustrative:

@@ -272,3 +272,24 @@ def test_bad_fatigue_requests_answer_422_naming_the_field(
     r = client.post("/v1/fatigue", json=payload)
     assert r.status_code == 422, r.text
     assert any(d["loc"][1 : 1 + len(loc)] == loc for d in r.json()["detail"]), r.json()
+
+
+def test_bending_from_coarse_chains_is_flagged() -> None:
+    """Stress curves use the end moments, whose cycles need about 120 segments (docs/dropper.md)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from service.convert import assessment_from_request
+    from service.pipeline import _warnings
+    from service.schemas import EXAMPLE_ASSESSMENT, AssessmentRequest
+
+    def warnings_for(fatigue: dict[str, Any], segments: int) -> list[str]:
+        body = {**EXAMPLE_ASSESSMENT, "fatigue": fatigue, "options": {"dropper_segments": segments}}
+        a = assessment_from_request(AssessmentRequest.model_validate(body))
+        return _warnings(a, SimpleNamespace(static_presag_error_m=0.0), np.arange(0), [], [])  # type: ignore[arg-type]
+
+    stress = {"curve": "illustrative-dropper-wire-stress-k5"}
+    assert any("bending damage is underestimated" in w for w in warnings_for(stress, 30))
+    assert not any("bending damage" in w for w in warnings_for(stress, 120))
+    assert not any("bending damage" in w for w in warnings_for({"curve": "illustrative-dropper-load-k5"}, 30))
