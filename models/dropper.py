@@ -348,7 +348,8 @@ def stable_time_step(
     """Stability limit of the central-difference step for each chain [s].
 
     omega_max^2 <= (4 k_seg + 16 k_T / l0^2) / m (Gershgorin bound: axial springs on both sides
-    of a node; a node's sideways move turns three hinges by 1, 2, 1 times 1/l0). Stiffness-
+    of a node; a node's sideways move turns three hinges by 1, 2, 1 times 1/l0; the end hinges,
+    at most 2 k_T, keep the nodes next to the fittings within the bound). Stiffness-
     proportional damping with ratio zeta = omega tau / 2 lowers the limit of the scheme with
     lagged velocities to (2 / omega) (sqrt(1 + zeta^2) - zeta): tau_a at omega_max, tau_b at
     the highest bending frequency 4 sqrt(k_T / m) / l0; the smaller limit is returned. The
