@@ -8,6 +8,7 @@ the user which field is wrong and why.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Annotated, Any
 
 import numpy as np
@@ -76,20 +77,17 @@ def as_float_1d(name: str, values: ArrayLike, *, allow_empty: bool = False) -> N
     return arr
 
 
-def _readonly_1d(value: Any) -> NDArray[np.float64]:
-    arr = np.array(value, dtype=np.float64)
-    if arr.ndim != 1:
-        raise ValueError(f"expected a 1-D array, got shape {arr.shape}")
-    arr.setflags(write=False)
-    return arr
+def _readonly(ndim: int) -> Callable[[Any], NDArray[np.float64]]:
+    """Validator: a read-only float64 copy with ``ndim`` dimensions."""
 
+    def validate(value: Any) -> NDArray[np.float64]:
+        arr = np.array(value, dtype=np.float64)
+        if arr.ndim != ndim:
+            raise ValueError(f"expected a {ndim}-D array, got shape {arr.shape}")
+        arr.setflags(write=False)
+        return arr
 
-def _readonly_2d(value: Any) -> NDArray[np.float64]:
-    arr = np.array(value, dtype=np.float64)
-    if arr.ndim != 2:
-        raise ValueError(f"expected a 2-D array, got shape {arr.shape}")
-    arr.setflags(write=False)
-    return arr
+    return validate
 
 
 def _to_list(arr: NDArray[np.float64]) -> list[Any]:
@@ -100,7 +98,7 @@ def _to_list(arr: NDArray[np.float64]) -> list[Any]:
 #: as a list of floats (so result dataclasses can be dumped with ``pydantic.TypeAdapter``).
 FloatArray = Annotated[
     NDArray[np.float64],
-    PlainValidator(_readonly_1d),
+    PlainValidator(_readonly(1)),
     PlainSerializer(_to_list, return_type=list[float]),
     WithJsonSchema({"type": "array", "items": {"type": "number"}}),
 ]
@@ -108,7 +106,7 @@ FloatArray = Annotated[
 #: A read-only 2-D float64 numpy array, serialised as a list of rows.
 FloatMatrix = Annotated[
     NDArray[np.float64],
-    PlainValidator(_readonly_2d),
+    PlainValidator(_readonly(2)),
     PlainSerializer(_to_list, return_type=list[list[float]]),
     WithJsonSchema({"type": "array", "items": {"type": "array", "items": {"type": "number"}}}),
 ]

@@ -22,12 +22,13 @@ Command::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -365,15 +366,15 @@ def plot_rig(result: DropperResult, state: RigState, out_dir: Path) -> list[Path
     m2 = 1000 * (result.mass2_height_m[0] - result.mass2_height_m[0, 0]) + bot[0]
     ax.plot(t, m2, lw=0.8, label="m_c2", alpha=0.7)
     ax.plot(t, bot - top, "k--", lw=0.8, label="dropper compression (bottom - top)")
-    ax.set_xlabel("time after release [s]")
-    ax.set_ylabel("displacement from the taut static state [mm]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("Drop rig: end displacements")
-    fig.tight_layout()
-    paths.append(out_dir / "rig_displacements.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(
+        _finish(
+            fig,
+            ax,
+            "displacement from the taut static state [mm]",
+            "end displacements",
+            out_dir / "rig_displacements.png",
+        )
+    )
 
     fig, ax = plt.subplots(figsize=(8, 4.2))
     assert result.sensor_force_extremes_n is not None
@@ -381,20 +382,27 @@ def plot_rig(result: DropperResult, state: RigState, out_dir: Path) -> list[Path
     ax.fill_between(t, ex.min(axis=1), ex.max(axis=1), color="C0", alpha=0.35, lw=0, label="range within 0.1 ms")
     ax.plot(t, result.sensor_force_n[0], lw=0.8, label="sensor force (m_s1 | m_s2)")
     ax.axhline(state.sensor_static_n, color="k", ls="--", lw=0.8, label=f"static {state.sensor_static_n:.2f} N")
-    ax.set_xlabel("time after release [s]")
-    ax.set_ylabel("force [N]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("Drop rig: virtual sensor force")
-    fig.tight_layout()
-    paths.append(out_dir / "rig_sensor_force.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(_finish(fig, ax, "force [N]", "virtual sensor force", out_dir / "rig_sensor_force.png"))
 
     paths.append(out_dir / "rig_lateral_surface.png")
     t_end = min(float(t[-1]), 0.8)
     plot_surface(result, 0, paths[-1], f"Drop rig: sideways displacement of the dropper, 0-{t_end:.1f} s", (0.0, t_end))
     return paths
+
+
+def _finish(fig: Any, ax: Any, ylabel: str, title: str, path: Path) -> Path:
+    """Label, save and close one of the rig's time-series figures."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel("time after release [s]")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"Drop rig: {title}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def plot_surface(
@@ -455,7 +463,7 @@ def main(argv: list[str] | None = None) -> int:
             k2_damping_ratio=args.k2_damping,
             top_start=args.top_start,
         )
-        settings = ChainSettings(n_segments=args.segments, output_step_s=1e-4, lateral_step_s=1e-3)
+        settings = dataclasses.replace(RIG_SETTINGS, n_segments=args.segments)
     except ValueError as exc:
         parser.error(str(exc))
     result, state = simulate_rig(rig, settings=settings)
