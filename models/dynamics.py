@@ -11,7 +11,9 @@ the penalty contact of each pantograph head with the contact wire. Every step is
   piecewise-linear problem in the slack droppers and contact forces, solved by an active-set
   iteration that ends when the sets stop changing (a semismooth Newton method, exact for
   piecewise-linear equations);
-* one banded solve per step (``dpbtrs``) gives the response without the corrections.
+* one banded solve per step gives the response without the corrections.
+
+The step itself is compiled (:mod:`models.catenary_kernel`); here the model is laid out for it.
 
 Time origin: t = 0 when the leading pantograph is at ``run_from_m``; each pantograph is in
 contact between ``run_from_m`` and ``run_to_m``; the run ends when the last one leaves.
@@ -19,6 +21,7 @@ contact between ``run_from_m`` and ``run_to_m``; the run ends when the last one 
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -30,6 +33,7 @@ import scipy.sparse as sp
 from scipy.linalg import lapack
 
 from .catenary import CatenaryModel, build_model
+from .catenary_kernel import run_steps
 from .fe import CW, FloatArray, IntArray, dof, hermite_shape
 from .integrators import GeneralizedAlpha
 from .line import Line, require, require_positive
@@ -123,13 +127,17 @@ class CatenaryResult:
         }
 
 
+BANDWIDTH = 5
+"""Half-bandwidth of the interleaved DOF numbering (:mod:`models.fe`): w_i to theta_(i+1)."""
+
+
 def _upper_band(matrix: sp.spmatrix) -> tuple[FloatArray, int]:
     """LAPACK upper band storage of a symmetric sparse matrix.
 
     ab[kd + i - j, j] = A[i, j] for i <= j.
     """
     coo = sp.triu(matrix).tocoo()
-    kd = int(np.max(coo.col - coo.row))
+    kd = max(int(np.max(coo.col - coo.row)), BANDWIDTH)
     ab = np.zeros((kd + 1, matrix.shape[0]))
     ab[kd + coo.row - coo.col, coo.col] = coo.data
     return ab, kd
@@ -143,28 +151,6 @@ def _window(column: FloatArray) -> tuple[int, int]:
     """Smallest index range holding every entry above ROUND_OFF times the column's peak."""
     big = np.flatnonzero(np.abs(column) > ROUND_OFF * np.abs(column).max())
     return int(big[0]), int(big[-1]) + 1
-
-
-@dataclass(frozen=True)
-class _Local:
-    """Columns of S^-1 kept on the window where they are above round-off."""
-
-    lo: int
-    hi: int
-    values: FloatArray
-    """S^-1[lo:hi, idx], shape (hi - lo, k)."""
-
-
-@dataclass(frozen=True)
-class _ElementContact:
-    """What one contact-wire element needs for contact: its free DOFs and S^-1 columns."""
-
-    idx: IntArray
-    cols: _Local
-    dropper_cols: FloatArray
-    """A^T S^-1[:, idx]: dropper elongation per unit force at the DOFs, (n_droppers, k)."""
-    local: FloatArray
-    """S^-1[idx, idx], (k, k)."""
 
 
 def _pantograph_static(train: Train, p: int, lam: float, head_height_m: float, k_c: float) -> FloatArray:
@@ -255,8 +241,9 @@ def simulate(
 class _Stepper:
     """Generalized-alpha stepping of the catenary and pantographs (module docstring).
 
-    Per step: RHS = F + [M K D] @ P with P = Q @ [x; v; a], one banded solve, the local
-    problem, the corrections on their windows, and [x; v; a; P]_{n+1} = U @ [x_{n+1}; x; v; a].
+    Per step (:func:`models.catenary_kernel.run_steps`): the right-hand side, one banded
+    solve, the local problem, the corrections on their windows, and [x; v; a; q; p]_{n+1} =
+    combined @ [x_{n+1}; x; v; a]_n.
     """
 
     def __init__(self, model: CatenaryModel, train: Train, settings: SimulationSettings) -> None:
@@ -284,12 +271,22 @@ class _Stepper:
         self.factor = np.asfortranarray(factor)  # leading blocks [:, :m] are then contiguous
         if info != 0:
             raise RuntimeError(f"the effective matrix is not positive definite (dpbtrf info={info})")
+        # S = U^T U = V^T D^2 V (U = D V, V unit upper): the compiled solve reads V by rows of
+        # V^T and of V, and 1 / D^2, so that no division sits on the recurrence
+        kd = self.band.shape[0] - 1
+        diag = factor[kd]
+        self.v_upper = np.zeros((kd, nf))  # v_upper[r, i] = V[i, i + 1 + r]
+        for d in range(1, kd + 1):
+            self.v_upper[d - 1, : nf - d] = factor[kd - d, d:] / diag[: nf - d]
+        self.scale = 1.0 / diag**2
         z, _ = lapack.dpbtrs(self.factor, a_mat.toarray())
-        self.g_mat = z[mw] - z[cw]
-        self.dropper_cols = []
-        for j in range(nd):
-            lo, hi = _window(z[:, j])
-            self.dropper_cols.append(_Local(lo, hi, z[lo:hi, j].copy()))
+        self.g_mat = np.ascontiguousarray(z[mw] - z[cw])
+        windows = [_window(z[:, j]) for j in range(nd)]
+        self.d_lo = np.array([w[0] for w in windows], dtype=np.int64)
+        self.d_hi = np.array([w[1] for w in windows], dtype=np.int64)
+        self.d_off = np.concatenate([[0], np.cumsum(self.d_hi - self.d_lo)[:-1]]).astype(np.int64)
+        self.d_values = np.concatenate([z[lo:hi, j] for j, (lo, hi) in enumerate(windows)]) if nd else np.zeros(0)
+        self.n_elements = model.mesh.n_nodes - 1
 
         line = model.line
         ar, br = line.rayleigh_alpha_1_s, line.rayleigh_beta_s
@@ -301,12 +298,23 @@ class _Stepper:
         w = c_c * xt - self.gf * vt - af * np.array([0.0, 1.0, 0.0])
         p_mass = c_m * xt - am * np.array([0.0, 0.0, 1.0])
         p_stiff = -af * np.array([1.0, 0.0, 0.0])
-        blocks, coefs = [model.mass, model.stiffness], [p_mass + ar * w, p_stiff + br * w]
-        if dashpot.nnz:
-            blocks.append(dashpot)
-            coefs.append(w)
-        self.rhs_matrix = sp.hstack(blocks).tocsr()
-        self.rhs_coefs = np.array(coefs)
+        # RHS = M P_m + K P_k + D P_d (+ the one-sided terms), P_. = coef_. @ [x, v, a]. With
+        # S = (c_M + c_C alpha) M + (c_K + c_C beta) K + c_C D + c_K K_d, K P_k is S P_k minus
+        # the rest: S^-1 RHS = gamma_k P_k + S^-1 (M q + D q_d - gamma_k c_K K_d P_k + ...),
+        # gamma_k = 1 / (c_K + c_C beta); only the (narrower) mass matrix is multiplied per step.
+        coef_m, coef_k = p_mass + ar * w, p_stiff + br * w
+        self.gamma_k = gamma_k = 1.0 / (c_k + c_c * br)
+        q_coef = coef_m - gamma_k * (c_m + c_c * ar) * coef_k
+        self.dash_coef = w - gamma_k * c_c * coef_k
+        self.c_kd = -gamma_k * c_k * k_d
+        dash_diag = dashpot.diagonal()
+        self.dash_idx = np.flatnonzero(dash_diag).astype(np.int64)
+        self.dash_val = dash_diag[self.dash_idx]
+        self.rhs_coefs = np.array([q_coef, coef_k])
+        mc = model.mass.tocoo()
+        upper = mc.col >= mc.row
+        self.m_upper = np.zeros((6, nf))  # m_upper[o, j] = M[j, j + o] (M is symmetric)
+        self.m_upper[mc.col[upper] - mc.row[upper], mc.row[upper]] = mc.data[upper]
         self.const = model.constant_force_n - self.gf * k_d * (a_mat @ model.dropper_rest_elongation_m)
         ib, gdt = 1.0 / (beta * dt * dt), gamma * dt
         # [x; v; a]_{n+1} = U @ [x_{n+1}; x; v; a]_n
@@ -317,18 +325,29 @@ class _Stepper:
                 [ib, -ib, -ib * dt, -ib * c1],
             ]
         )
-        # Pantographs: u_free = T @ [u; u'; u''].ravel() + t - af lam s0, u = u_free - gf lam s0.
-        self.panto = []
-        for panto in train.pantographs:
+        # Pantographs: u_free = T @ [u; u'; u''].ravel() + t - af lam s0, u = u_free - gf lam s0,
+        # padded to the largest number of masses (zero rows and columns for the missing ones).
+        n_p = len(train.pantographs)
+        nm = max(p.n_masses for p in train.pantographs)
+        self.p_tmat = np.zeros((n_p, nm, 3 * nm))
+        self.p_tvec = np.zeros((n_p, nm))
+        self.p_s0 = np.zeros((n_p, nm))
+        self.p_g = np.zeros(n_p)
+        for i, panto in enumerate(train.pantographs):
+            k = panto.n_masses
             mp, cp, kp = panto.matrices()
             sp_inv = sla.inv(c_m * mp + c_c * cp + c_k * kp)
-            rp = np.hstack([mp * p_mass[r] + cp * w[r] + kp * p_stiff[r] for r in range(3)])
-            f = np.zeros(panto.n_masses)
+            for r in range(3):
+                self.p_tmat[i, :k, r * nm : r * nm + k] = sp_inv @ (mp * p_mass[r] + cp * w[r] + kp * p_stiff[r])
+            f = np.zeros(k)
             f[-1] += panto.uplift_force_n(self.speed) - panto.static_force_n
             f[0] += panto.static_force_n
-            self.panto.append((sp_inv @ rp, sp_inv @ f, sp_inv[:, 0].copy(), float(sp_inv[0, 0])))
+            self.p_tvec[i, :k] = sp_inv @ f
+            self.p_s0[i, :k] = sp_inv[:, 0]
+            self.p_g[i] = sp_inv[0, 0]
+        self.head_offset = np.array([p.static_force_n / self.k_c for p in train.pantographs])
 
-    def inverse_columns(self, idx: IntArray, half_width: int = 128) -> FloatArray | tuple[int, FloatArray]:
+    def inverse_columns(self, idx: IntArray, half_width: int = 128) -> tuple[int, FloatArray]:
         """Columns S^-1[:, idx] on a window of the band, exact to round-off: (window start, values).
 
         S is dominated by c_M M, so its inverse decays fast away from the diagonal (by about
@@ -358,45 +377,54 @@ class _Stepper:
                 return lo, cols
             half_width *= 2
 
-    def element_table(self, elements: IntArray, batch: int = 32) -> dict[int, _ElementContact]:
-        """Contact data of the given contact-wire elements, solved in batches of neighbours."""
+    def element_table(self, elements: IntArray, batch: int = 32) -> _PackedTable:
+        """Contact data of the given contact-wire elements (S^-1 columns of their free DOFs on
+        the window where they are above round-off, their projections on the droppers and on
+        their own DOFs), solved in batches of neighbours."""
         model = self.model
         mw, cw = model.dropper_mw, model.dropper_cw
-        table: dict[int, _ElementContact] = {}
+        nd = mw.size
         elements = np.unique(elements)
-        for start in range(0, elements.size, batch):
-            group = elements[start : start + batch]
-            per_elem = [self.element_free_dofs(int(e))[0] for e in group]
-            dofs = np.unique(np.concatenate(per_elem))
-            lo, cols = self.inverse_columns(dofs)
-            where = {int(d): i for i, d in enumerate(dofs)}
-            for e, idx in zip(group, per_elem, strict=True):
-                vals = cols[:, [where[int(d)] for d in idx]]
-                wlo, whi = _window(np.abs(vals).max(axis=1))
-                local = _Local(lo + wlo, lo + whi, np.ascontiguousarray(vals[wlo:whi]))
-                table[int(e)] = _ElementContact(
-                    idx=idx,
-                    cols=local,
-                    dropper_cols=self._project(local, mw) - self._project(local, cw),
-                    local=self._project(local, idx),
-                )
-        return table
-
-    @staticmethod
-    def _project(cols: _Local, rows: IntArray) -> FloatArray:
-        """Rows of windowed columns (zero outside the window)."""
-        inside = (rows >= cols.lo) & (rows < cols.hi)
-        out = np.zeros((rows.size, cols.values.shape[1]))
-        out[inside] = cols.values[rows[inside] - cols.lo]
-        return out
-
-    def element_free_dofs(self, e: int) -> tuple[IntArray, npt.NDArray[np.bool_]]:
-        """Free-DOF indices of an element's contact-wire DOFs, and which of the 4 are free."""
-        free = self.model.free
-        gdofs = np.array([dof(e, CW, 0), dof(e, CW, 1), dof(e + 1, CW, 0), dof(e + 1, CW, 1)])
+        rows = elements.size
+        gdofs = np.stack(
+            [dof(elements, CW, 0), dof(elements, CW, 1), dof(elements + 1, CW, 0), dof(elements + 1, CW, 1)], 1
+        )
+        free = model.free
         pos = np.minimum(np.searchsorted(free, gdofs), free.size - 1)
         keep = free[pos] == gdofs
-        return pos[keep].astype(np.int64), keep
+        k = keep.sum(axis=1).astype(np.int64)
+        idx = np.zeros((rows, 4), dtype=np.int64)
+        for r in range(rows):  # the free DOFs first, in their order
+            idx[r, : k[r]] = pos[r][keep[r]]
+        lo_all = np.zeros(rows, dtype=np.int64)
+        hi_all = np.zeros(rows, dtype=np.int64)
+        dcols = np.zeros((rows, nd, 4))
+        local = np.zeros((rows, 4, 4))
+        parts: list[FloatArray] = []
+        for start in range(0, rows, batch):
+            sel = np.arange(start, min(rows, start + batch))
+            dofs = np.unique(np.concatenate([idx[r, : k[r]] for r in sel]))
+            lo, cols = self.inverse_columns(dofs)
+            for r in sel:
+                vals = np.zeros((cols.shape[0], 4))
+                vals[:, : k[r]] = cols[:, np.searchsorted(dofs, idx[r, : k[r]])]
+                wlo, whi = _window(np.abs(vals).max(axis=1))
+                vals = vals[wlo:whi]
+                lo_all[r], hi_all[r] = lo + wlo, lo + whi
+                parts.append(vals.ravel())
+                for target, sign in ((mw, 1.0), (cw, -1.0)):
+                    inside = (target >= lo_all[r]) & (target < hi_all[r])
+                    dcols[r, inside] += sign * vals[target[inside] - lo_all[r]]
+                own = idx[r, : k[r]]
+                inside = (own >= lo_all[r]) & (own < hi_all[r])
+                local[r, np.flatnonzero(inside)] = vals[own[inside] - lo_all[r]]
+        sizes = np.array([p.size for p in parts], dtype=np.int64)
+        off = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) if rows else np.zeros(0, np.int64)
+        row_of = np.full(self.n_elements, -1, dtype=np.int64)
+        row_of[elements] = np.arange(rows)
+        return _PackedTable(
+            row_of, keep, k, idx, lo_all, hi_all, off, np.concatenate(parts) if parts else np.zeros(0), dcols, local
+        )
 
     def contact_weights(self, positions: FloatArray) -> tuple[IntArray, FloatArray]:
         """Element index and Hermite weights (over its 4 CW DOFs) of every contact position."""
@@ -424,157 +452,121 @@ class _Stepper:
 
         ``active_dofs[n]``: only the first so many free DOFs are stepped at step n; the rest is
         taken to stay at rest in x0 (it must be, to round-off: see :func:`quiet_front`).
-        """
-        from scipy.sparse._sparsetools import csr_matvec
 
+        The steps themselves run in :func:`models.catenary_kernel.run_steps`; here the arrays
+        are laid out for it, and a pantograph that comes onto the wire is put in static
+        equilibrium against the wire as it is at that step.
+        """
         model, train = self.model, self.train
         n_p, n_steps = positions.shape
         nf = x0.size
         mw, cw = model.dropper_mw, model.dropper_cw
         e0 = model.dropper_rest_elongation_m
-        af, gf, k_c, k_d = self.af, self.gf, self.k_c, self.k_d
-        factor, const = self.factor, self.const
-        hm = self.rhs_matrix
-        h_indptr, h_indices, h_data, h_cols = hm.indptr, hm.indices, hm.data, hm.shape[1]
+        af, gf, k_c = self.af, self.gf, self.k_c
         n_coef = self.rhs_coefs.shape[0]
-        # combined rows: new state (3) then P_{n+1} = rhs_coefs @ state_{n+1}
         combined = np.vstack([self.update, self.rhs_coefs @ self.update])
-        g_mat, dropper_cols = self.g_mat, self.dropper_cols
         elem, weights = self.contact_weights(positions.ravel())
         elem = elem.reshape(n_p, n_steps)
         weights = weights.reshape(n_p, n_steps, 4)
-        free_mask = {}
-        buf_a = np.zeros((4 + n_coef, nf))
-        buf_b = np.zeros((4 + n_coef, nf))
-        buf_a[1] = x0
+        tab = self.element_table(elem[on_wire])
+        rows = tab.row_of[elem]
+        # Hermite weights on each element's free DOFs (in the order of its table entry); only
+        # elements at a constrained end of the wire have fewer than four
+        free_w = weights.copy()
+        for r in np.flatnonzero(tab.k < 4):
+            sel = rows == r
+            free_w[sel] = 0.0
+            free_w[sel, : tab.k[r]] = weights[sel][:, tab.keep[r]]
+        buf = np.zeros((2, 4 + n_coef, nf))  # rows: workspace, x, v, a, q, p
+        buf[:, 1] = x0
         if v0 is not None:
-            buf_a[2] = v0
+            buf[:, 2] = v0
         if a0 is not None:
-            buf_a[3] = a0
-        buf_a[4:] = self.rhs_coefs @ buf_a[1:4]
+            buf[:, 3] = a0
+        buf[:, 4:] = self.rhs_coefs @ buf[0, 1:4]
+        buf[:, 0] = x0
         e = e0 + x0[mw] - x0[cw]
-        a_csr = sp.csr_matrix(
-            (
-                np.concatenate([np.ones(mw.size), -np.ones(mw.size)]),
-                (np.concatenate([mw, cw]), np.tile(np.arange(mw.size), 2)),
-            ),
-            shape=(nf, mw.size),
-        )
-        a_data = (-af * k_d) * a_csr.data
+        slack_mask = e < 0
         rec = np.zeros((n_steps, 2, record_idx.size))
-        rec.fill(0.0)  # commit the pages now rather than one page fault per step
-        rec[0] = buf_a[1:3, record_idx]
+        rec[0] = buf[0, 1:3][:, record_idx]
         contact_force = np.full((n_p, n_steps), np.nan)
-        panto_state = [np.zeros((3, p.n_masses)) for p in train.pantographs]
+        nm = max(p.n_masses for p in train.pantographs)
+        p_state = np.zeros((n_p, 3, nm))
         lam = np.zeros(n_p)
-        prev: list[tuple[_ElementContact, FloatArray] | None] = [None] * n_p
+        prev_row = np.full(n_p, -1, dtype=np.int64)
+        prev_wts = np.zeros((n_p, 4))
 
-        table = self.element_table(elem[on_wire])
-        elem_list = elem.tolist()
-
-        def geometry(p: int, n: int) -> tuple[_ElementContact, FloatArray]:
-            ei = elem_list[p][n]
-            ec = table[ei]
-            if ec.idx.size == 4:
-                return ec, weights[p, n]
-            if ei not in free_mask:
-                free_mask[ei] = self.element_free_dofs(ei)[1]
-            return ec, weights[p, n][free_mask[ei]]
+        def enter(p: int, n: int) -> None:
+            """Pantograph p comes onto the wire at step n: static against the wire as it is."""
+            row = int(rows[p, n])
+            k = int(tab.k[row])
+            wc = float(free_w[p, n, :k] @ buf[(n - 1) % 2, 1][tab.idx[row, :k]])
+            lam_s = _static_contact_force(train, p, wc, k_c, self.speed)
+            p_state[p] = 0.0
+            p_state[p, 0, : train.pantographs[p].n_masses] = _pantograph_static(train, p, lam_s, wc + lam_s / k_c, k_c)
 
         for p in range(n_p):
             if on_wire[p, 0]:
-                ec, wts = geometry(p, 0)
-                wc = float(wts @ x0[ec.idx])
+                row = int(rows[p, 0])
+                k = int(tab.k[row])
+                wc = float(free_w[p, 0, :k] @ x0[tab.idx[row, :k]])
                 lam[p] = _static_contact_force(train, p, wc, k_c, self.speed)
-                panto_state[p][0] = _pantograph_static(train, p, lam[p], wc + lam[p] / k_c, k_c)
-                prev[p] = (ec, wts)
+                p_state[p, 0, : train.pantographs[p].n_masses] = _pantograph_static(
+                    train, p, lam[p], wc + lam[p] / k_c, k_c
+                )
+                prev_row[p] = row
+                prev_wts[p] = free_w[p, 0]
                 contact_force[p, 0] = lam[p]
-        slack = np.flatnonzero(e < 0)
-        head_offset = [p.static_force_n / k_c for p in train.pantographs]
-        buf_a[0] = x0
-        buf_b[:] = buf_a
         if active_dofs is None:
             active_dofs = np.full(n_steps, nf, dtype=np.int64)
-        coupling = _leading_block_coupling(self.band, x0)
-        kd = self.band.shape[0] - 1
-        a_indptr, a_indices = a_csr.indptr, a_csr.indices
-        cur, nxt = buf_a, buf_b
-        for n in range(1, n_steps):
-            if progress is not None and n % 512 == 0:
-                progress(n / n_steps)
-            m = int(active_dofs[n])
-            x_free = cur[0]  # the RHS is built here and solved in place
-            xm = x_free[:m]
-            np.copyto(xm, const[:m])
-            csr_matvec(m, h_cols, h_indptr[: m + 1], h_indices, h_data, cur[4:].ravel(), xm)
-            csr_matvec(m, mw.size, a_indptr[: m + 1], a_indices, a_data, np.maximum(e, 0.0), xm)
-            if m < nf:  # the part at rest beyond m acts on the last rows through the band
-                xm[m - kd :] -= coupling[m]
+        # the DOFs at rest beyond m: S_mb x_rest enters as (1 - gamma_k coef_k[x]) S_mb x_rest
+        coupling = (1.0 - self.gamma_k * self.rhs_coefs[1, 0]) * _leading_block_coupling(self.band, x0)
+        entering = on_wire[:, 1:] & ~on_wire[:, :-1]
+        entries = sorted({int(n) + 1 for n in np.flatnonzero(entering.any(axis=0))})
+        marks = sorted({1, n_steps, *entries, *range(512, n_steps, 512)})
+        for n_a, n_b in itertools.pairwise(marks):
             for p in range(n_p):
-                pv = prev[p]
-                if pv is not None and lam[p] != 0.0:
-                    x_free[pv[0].idx] += (af * lam[p]) * pv[1]
-            lapack.dpbtrs(factor[:, :m], xm, overwrite_b=1)
-            e_free = x_free[mw]
-            e_free -= x_free[cw]
-            e_free += e0
-            active: list[int] = []
-            geo: list[tuple[_ElementContact, FloatArray]] = []
-            head_free: list[float] = []
-            u_free: list[FloatArray] = []
-            for p in range(n_p):
-                if not on_wire[p, n]:
-                    prev[p] = None
-                    lam[p] = 0.0
-                    continue
-                ec, wts = geometry(p, n)
-                if not on_wire[p, n - 1]:  # entering the wire: static against the wire as it is
-                    wc = float(wts @ cur[1, ec.idx])
-                    lam_s = _static_contact_force(train, p, wc, k_c, self.speed)
-                    panto_state[p][:] = 0.0
-                    panto_state[p][0] = _pantograph_static(train, p, lam_s, wc + lam_s / k_c, k_c)
-                    lam[p] = 0.0
-                t_mat, t_vec, s0, _ = self.panto[p]
-                uf = t_mat @ panto_state[p].ravel() + t_vec
-                if lam[p] != 0.0:
-                    uf -= (af * lam[p]) * s0
-                active.append(p)
-                geo.append((ec, wts))
-                head_free.append(float(uf[0]) + head_offset[p])
-                u_free.append(uf)
-            q_slack, lam_a, e = _solve_local(
-                e_free,
-                x_free,
-                geo,
-                head_free,
-                [self.panto[p][3] for p in active],
-                g_mat,
-                gf,
-                k_d,
-                k_c,
-                slack,
-            )
-            slack = q_slack[0]
-            x_new = x_free
-            for j, qj in zip(slack, q_slack[1], strict=True):
-                col = dropper_cols[j]
-                x_new[col.lo : col.hi] += (gf * qj) * col.values
-            for i, p in enumerate(active):
-                li = lam_a[i]
-                ec, wts = geo[i]
-                if li != 0.0:
-                    x_new[ec.cols.lo : ec.cols.hi] += ec.cols.values @ ((gf * li) * wts)
-                lam[p] = li
-                contact_force[p, n] = li
-                prev[p] = geo[i]
-                t_mat, t_vec, s0, _ = self.panto[p]
-                un = u_free[i] - (gf * li) * s0
-                ps = panto_state[p]
-                ps[:] = self.update[:, :1] * un + self.update[:, 1:] @ ps
-            np.matmul(combined, cur[:4, :m], out=nxt[1:, :m])
-            np.take(nxt[1:3], record_idx, axis=1, out=rec[n], mode="clip")
-            cur, nxt = nxt, cur
+                if n_a in entries and entering[p, n_a - 1]:
+                    enter(p, n_a)
+                    lam[p] = 0.0  # the contact force comes from this step's local problem
+                    prev_row[p] = -1
+            run_steps(
+                n_a, n_b, buf, e, slack_mask,
+                self.v_upper, self.scale, self.m_upper, self.const, self.gamma_k,
+                combined, coupling, np.asarray(active_dofs, dtype=np.int64),
+                self.dash_idx, self.dash_val, self.dash_coef,
+                mw, cw, e0, -af * self.k_d, self.c_kd,
+                self.g_mat, self.d_lo, self.d_hi, self.d_off, self.d_values,
+                rows, free_w, on_wire, tab.k, tab.idx, tab.lo, tab.hi, tab.off, tab.values, tab.dcols, tab.local,
+                self.p_tmat, self.p_tvec, self.p_s0, self.p_g, self.head_offset, self.update,
+                p_state, lam, prev_row, prev_wts,
+                af, gf, self.k_d, k_c, np.asarray(record_idx, dtype=np.int64), rec, contact_force,
+            )  # fmt: skip
+            if progress is not None:
+                progress(n_b / n_steps)
         return contact_force, rec
+
+
+@dataclass(frozen=True)
+class _PackedTable:
+    """The element table as flat arrays for the compiled loop (rows in element order)."""
+
+    row_of: IntArray
+    """Element -> row (-1: not in the table)."""
+    keep: npt.NDArray[np.bool_]
+    """(rows, 4): which of each row's 4 contact-wire DOFs are free."""
+    k: IntArray
+    idx: IntArray
+    """(rows, 4) free-DOF indices (the first k of each row)."""
+    lo: IntArray
+    hi: IntArray
+    off: IntArray
+    values: FloatArray
+    """S^-1 columns on their windows, row-major (window rows x 4) per element, concatenated."""
+    dcols: FloatArray
+    """(rows, n_droppers, 4) A^T S^-1 c."""
+    local: FloatArray
+    """(rows, 4, 4) S^-1 at the element's own DOFs."""
 
 
 def _leading_block_coupling(band: FloatArray, x_rest: FloatArray) -> FloatArray:
@@ -613,144 +605,6 @@ def quiet_front(
     front = run_from_m + margin_m + speed * time_s
     dof_x = model.mesh.x_m[model.free // 4]
     return np.minimum(np.searchsorted(dof_x, front, side="right"), model.free.size).astype(np.int64)
-
-
-def _solve_local(
-    e_free: FloatArray,
-    x_free: FloatArray,
-    geo: list[tuple[_ElementContact, FloatArray]],
-    head_free: list[float],
-    g_head: list[float],
-    g_mat: FloatArray,
-    gf: float,
-    k_d: float,
-    k_c: float,
-    slack_guess: IntArray,
-) -> tuple[tuple[IntArray, FloatArray], FloatArray, FloatArray]:
-    """Slack droppers with their corrections q (<= 0), contact forces lam (>= 0), elongations.
-
-    With B = A^T S^-1 C, H = C^T S^-1 C and g the pantographs' head compliances:
-    e = e_free + gf (G q + B lam), delta = delta_free - gf ((H + g) lam + B^T q),
-    q = k_d min(0, e), lam = k_c max(0, delta). Active-set iteration from the previous step's
-    slack set; each iteration solves the linear equations of its sets exactly.
-    """
-    if len(geo) == 1:
-        return _solve_local_single(e_free, x_free, geo[0], head_free[0], g_head[0], g_mat, gf, k_d, k_c, slack_guess)
-    return _solve_local_general(e_free, x_free, geo, head_free, g_head, g_mat, gf, k_d, k_c, slack_guess)
-
-
-MAX_ACTIVE_SET_ITERATIONS = 100
-
-
-def _solve_local_single(
-    e_free: FloatArray,
-    x_free: FloatArray,
-    geo: tuple[_ElementContact, FloatArray],
-    head_free: float,
-    g_head: float,
-    g_mat: FloatArray,
-    gf: float,
-    k_d: float,
-    k_c: float,
-    slack_guess: IntArray,
-) -> tuple[tuple[IntArray, FloatArray], FloatArray, FloatArray]:
-    """:func:`_solve_local` for one pantograph in contact range (the contact unknown eliminated)."""
-    ec, wts = geo
-    b = ec.dropper_cols @ wts
-    kappa = 1.0 / k_c + gf * (float(wts @ ec.local @ wts) + g_head)
-    delta_free = head_free - float(wts @ x_free[ec.idx])
-    neg = e_free < 0
-    if slack_guess.size:
-        neg[slack_guess] = True
-    d_idx = neg.nonzero()[0]
-    contact = delta_free > 0
-    inv_kd = 1.0 / k_d
-    for _ in range(MAX_ACTIVE_SET_ITERATIONS):
-        n_dd = d_idx.size
-        if n_dd == 0:
-            q = np.empty(0)
-            lam = delta_free / kappa if contact else 0.0
-            e = e_free + (gf * lam) * b if lam else e_free
-            bq = 0.0
-        else:
-            b_d = b[d_idx]
-            g_dd = g_mat[d_idx][:, d_idx]
-            if contact:  # Schur complement on the contact force
-                mat = (gf * gf / kappa) * np.outer(b_d, b_d) - gf * g_dd
-                rhs = e_free[d_idx] + (gf * delta_free / kappa) * b_d
-            else:
-                mat = -gf * g_dd
-                rhs = e_free[d_idx]
-            mat.flat[:: n_dd + 1] += inv_kd
-            q = rhs / mat[0, 0] if n_dd == 1 else lapack.dgesv(mat, rhs)[2]
-            bq = float(b_d @ q)
-            lam = (delta_free - gf * bq) / kappa if contact else 0.0
-            e = e_free + gf * (g_mat[:, d_idx] @ q)
-            if lam:
-                e += (gf * lam) * b
-        new_d = (e < 0).nonzero()[0]
-        new_contact = delta_free - gf * (kappa - 1.0 / k_c) * lam - gf * bq > 0
-        if new_contact == contact and np.array_equal(new_d, d_idx):
-            return (d_idx, q), np.array([lam]), e
-        d_idx, contact = new_d, bool(new_contact)
-    raise RuntimeError("contact/slack active set did not settle within one step")
-
-
-def _solve_local_general(
-    e_free: FloatArray,
-    x_free: FloatArray,
-    geo: list[tuple[_ElementContact, FloatArray]],
-    head_free: list[float],
-    g_head: list[float],
-    g_mat: FloatArray,
-    gf: float,
-    k_d: float,
-    k_c: float,
-    slack_guess: IntArray,
-) -> tuple[tuple[IntArray, FloatArray], FloatArray, FloatArray]:
-    """:func:`_solve_local` for any number of pantographs (the full active-set system)."""
-    n_a = len(geo)
-    b_mat = np.empty((e_free.size, n_a))
-    h_mat = np.empty((n_a, n_a))
-    delta_free = np.empty(n_a)
-    for i, (ec, wts) in enumerate(geo):
-        b_mat[:, i] = ec.dropper_cols @ wts
-        delta_free[i] = head_free[i] - float(wts @ x_free[ec.idx])
-        full = np.zeros(x_free.size)
-        full[ec.cols.lo : ec.cols.hi] = ec.cols.values @ wts
-        for j, (ecj, wj) in enumerate(geo):
-            h_mat[j, i] = float(wj @ full[ecj.idx])
-        h_mat[i, i] += g_head[i]
-    neg = e_free < 0
-    if slack_guess.size:
-        neg[slack_guess] = True
-    d_idx = np.flatnonzero(neg)
-    c_idx = np.flatnonzero(delta_free > 0)
-    for _ in range(MAX_ACTIVE_SET_ITERATIONS):
-        n_dd, n_cc = d_idx.size, c_idx.size
-        q = np.zeros(n_dd)
-        lam = np.zeros(n_a)
-        e = e_free
-        if n_dd + n_cc:
-            bdc = b_mat[d_idx][:, c_idx]
-            mat = np.empty((n_dd + n_cc, n_dd + n_cc))
-            mat[:n_dd, :n_dd] = -gf * g_mat[d_idx][:, d_idx]
-            mat[:n_dd, :n_dd].flat[:: n_dd + 1] += 1.0 / k_d
-            mat[:n_dd, n_dd:] = -gf * bdc
-            mat[n_dd:, :n_dd] = gf * bdc.T
-            mat[n_dd:, n_dd:] = gf * h_mat[c_idx][:, c_idx]
-            mat[n_dd:, n_dd:].flat[:: n_cc + 1] += 1.0 / k_c
-            sol = lapack.dgesv(mat, np.concatenate([e_free[d_idx], delta_free[c_idx]]))[2]
-            q = sol[:n_dd]
-            lam[c_idx] = sol[n_dd:]
-            e = e_free + gf * (g_mat[:, d_idx] @ q + b_mat @ lam)
-        new_d = np.flatnonzero(e < 0)
-        delta = delta_free - gf * (h_mat @ lam + b_mat[d_idx].T @ q)
-        new_c = np.flatnonzero(delta > 0)
-        if np.array_equal(new_d, d_idx) and np.array_equal(new_c, c_idx):
-            return (d_idx, q), lam, e
-        d_idx, c_idx = new_d, new_c
-    raise RuntimeError("contact/slack active set did not settle within one step")
 
 
 def _static_contact_force(train: Train, p: int, wc: float, k_c: float, speed: float) -> float:

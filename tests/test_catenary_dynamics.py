@@ -10,13 +10,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from models.catenary import CatenaryModel, build_model
-from models.dynamics import (
-    SimulationSettings,
-    _solve_local_general,
-    _solve_local_single,
-    _Stepper,
-    simulate,
-)
+from models.catenary_kernel import solve_local
+from models.dynamics import SimulationSettings, _Stepper, simulate
 from models.fe import CW, dof
 from models.integrators import GeneralizedAlpha
 from models.line import Line, Wire
@@ -176,40 +171,42 @@ def test_stepper_agrees_with_the_full_nonlinear_solve_step_by_step() -> None:
     np.testing.assert_allclose(fast.contact_force_n[0, :n_steps], slow, rtol=1e-7, atol=1e-6)
 
 
-def test_single_and_general_local_solvers_agree() -> None:
-    """The specialised one-contact solver and the general active-set solver give the same step."""
+@pytest.mark.parametrize("n_contacts", [1, 2])
+def test_the_local_solution_satisfies_the_one_sided_laws_exactly(n_contacts: int) -> None:
+    """The active-set solution solves the piecewise-linear step equations to round-off.
+
+    e = e_free + gf (G q + B lam), delta = delta_free - gf (H lam + B^T q), q = k_d min(0, e),
+    lam = k_c max(0, delta), with the stepper's own G and the B, H of real contact elements.
+    """
     model = build_model(dataclasses.replace(EN50318_LINE, n_spans=2), element_length_m=1.0)
     stepper = _Stepper(model, Train.single(80.0, EN50318_PANTOGRAPH), SimulationSettings())
-    elements = np.array([30, 31])
+    elements = np.array([30, 31, 57])
     table = stepper.element_table(elements)
     rng = np.random.default_rng(3)
+    gf, k_d, k_c = stepper.gf, stepper.k_d, stepper.k_c
     for trial in range(20):
-        ec = table[int(elements[trial % 2])]
-        wts = rng.uniform(0.0, 1.0, ec.idx.size)
-        x_free = rng.normal(0.0, 1e-3, model.free.size)
+        rows = [int(table.row_of[elements[(trial + i) % 3]]) for i in range(n_contacts)]
+        wts = [rng.uniform(0.0, 1.0, 4) * (np.arange(4) < table.k[r]) for r in rows]
+        b_mat = np.stack([table.dcols[r] @ w for r, w in zip(rows, wts, strict=True)], axis=1)
+        h_mat = np.empty((n_contacts, n_contacts))
+        for i, (ri, wi) in enumerate(zip(rows, wts, strict=True)):
+            col = np.zeros(model.free.size)  # S^-1 c_i from its windowed columns
+            vals = table.values[table.off[ri] : table.off[ri] + 4 * (table.hi[ri] - table.lo[ri])].reshape(-1, 4)
+            col[table.lo[ri] : table.hi[ri]] = vals @ wi
+            for j, (rj, wj) in enumerate(zip(rows, wts, strict=True)):
+                h_mat[j, i] = wj[: table.k[rj]] @ col[table.idx[rj, : table.k[rj]]]
+        h_mat += np.diag(np.full(n_contacts, 1e-4))
         e_free = rng.normal(2e-4, 4e-4, model.dropper_mw.size)
-        guess = np.flatnonzero(rng.random(model.dropper_mw.size) < 0.05)
-        head = float(wts @ x_free[ec.idx]) + rng.normal(1e-3, 2e-3)
-        args = (e_free, x_free)
-        (d1, q1), lam1, e1 = _solve_local_single(
-            *args, (ec, wts), head, 1e-4, stepper.g_mat, stepper.gf, stepper.k_d, stepper.k_c, guess
-        )
-        (d2, q2), lam2, e2 = _solve_local_general(
-            *args,
-            [(ec, wts)],
-            [head],
-            [1e-4],
-            stepper.g_mat,
-            stepper.gf,
-            stepper.k_d,
-            stepper.k_c,
-            guess,
-        )
-        np.testing.assert_array_equal(d1, d2)
-        np.testing.assert_allclose(q1, q2, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(lam1, lam2, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(e1, e2, rtol=1e-9, atol=1e-15)
-        assert np.all(e1[d1] < 0) and np.all(np.delete(e1, d1) >= 0)
+        delta_free = rng.normal(1e-3, 2e-3, n_contacts)
+        guess = rng.random(model.dropper_mw.size) < 0.05
+        d, q, lam, e = solve_local(e_free, delta_free, b_mat, h_mat, stepper.g_mat, gf, k_d, k_c, guess)
+        q_all = np.zeros(e_free.size)
+        q_all[d] = q
+        np.testing.assert_allclose(e, e_free + gf * (stepper.g_mat @ q_all + b_mat @ lam), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(q_all, k_d * np.minimum(e, 0.0), rtol=1e-9, atol=1e-12)
+        delta = delta_free - gf * (h_mat @ lam + b_mat.T @ q_all)
+        np.testing.assert_allclose(lam, k_c * np.maximum(delta, 0.0), rtol=1e-9, atol=1e-12)
+        assert np.all(e[d] < 0) and np.all(np.delete(e, d) >= 0)
 
 
 def test_a_trailing_pantograph_does_not_disturb_the_leader_before_it_arrives() -> None:
