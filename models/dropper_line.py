@@ -12,9 +12,10 @@ The driving is one-way: the chain's force does not act back on the wires. That i
 intended use (load histories for fatigue), but it means a snap acts against clamps that follow
 the FEM's motion instead of yielding to it.
 
-Window per dropper: from where its ends first move more than ``threshold_m`` from their static
-heights, minus a pre-roll, to where they last do (or the record's end), plus a pad. All
-droppers step together in one array (sorted by window, the batch shrinking as windows end).
+Window per dropper (:class:`LineWindow`): around its slack episodes in the FEM, where the two
+models can differ. Every dropper is stepped on its own (:func:`models.dropper_kernel.run_line`)
+at its own stability limit, so its result does not depend on which other droppers are
+simulated or how they are shared among worker processes.
 
 Command::
 
@@ -30,7 +31,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, wait
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -40,15 +41,19 @@ import numpy.typing as npt
 
 from .dropper import (
     Chain,
+    ChainHistory,
     ChainSettings,
     ClampCompliance,
-    ComplexArray,
     DropperResult,
     DropperWire,
     FloatArray,
     IntArray,
-    run_prescribed,
+    KernelParameters,
+    assemble,
+    output_layout,
+    own_time_step,
 )
+from .dropper_kernel import hermite, run_line
 from .dynamics import CatenaryResult
 from .line import Line, require, require_non_negative, require_positive
 
@@ -179,141 +184,6 @@ def clamp_compliance(line: Line, catenary: CatenaryResult, droppers: Sequence[in
     return ClampCompliance(k, z, m)
 
 
-class _HermiteEnds:
-    """Prescribed end positions at the chain's steps: cubic Hermite on the FEM's record."""
-
-    def __init__(
-        self,
-        time_step_s: float,
-        t0_s: float,
-        heights: tuple[FloatArray, FloatArray],
-        velocities: tuple[FloatArray, FloatArray],
-        start_s: FloatArray,
-        dt: float,
-    ) -> None:
-        self.h, self.t0 = time_step_s, t0_s
-        self.y = heights
-        self.v = velocities
-        self.start = start_s
-        self.dt = dt
-        self.n_fem = heights[0].shape[1]
-        self.spring: tuple[float, FloatArray] | None = None
-
-    def heights_at(self, steps: npt.NDArray[np.int64], b: int) -> tuple[FloatArray, FloatArray]:
-        """Heights (len(steps), b) of the top and bottom ends at the given chain steps."""
-        t = self.start[None, :b] + steps[:, None] * self.dt
-        x = (t - self.t0) / self.h
-        i = np.clip(np.floor(x).astype(np.int64), 0, self.n_fem - 2)
-        s = np.clip(x - i, 0.0, 1.0)
-        s2, s3 = s * s, s * s * s
-        h00, h10 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s
-        h01, h11 = -2 * s3 + 3 * s2, s3 - s2
-        cols = np.arange(b)[None, :]
-        out = []
-        for y, v in zip(self.y, self.v, strict=True):
-            y0, y1 = y[cols, i], y[cols, i + 1]
-            v0, v1 = v[cols, i], v[cols, i + 1]
-            out.append(h00 * y0 + h10 * self.h * v0 + h01 * y1 + h11 * self.h * v1)
-        return out[0], out[1]
-
-    def velocities_at_start(self, b: int) -> tuple[FloatArray, FloatArray]:
-        """End velocities (b,) at the start of every window (linear in the FEM record)."""
-        x = (self.start[:b] - self.t0) / self.h
-        i = np.clip(np.floor(x).astype(np.int64), 0, self.n_fem - 2)
-        s = np.clip(x - i, 0.0, 1.0)
-        cols = np.arange(b)
-        return tuple(v[cols, i] * (1 - s) + v[cols, i + 1] * s for v in self.v)  # type: ignore[return-value]
-
-    def pull(self, first: int, count: int, b: int) -> FloatArray:
-        """The FEM spring's force k max(y_top - y_bottom - L0, 0) on the interpolated motion,
-        (count, 2, b), at steps first + 1 ... first + count (the same on both clamps)."""
-        assert self.spring is not None
-        k, length = self.spring
-        steps = np.arange(first + 1, first + count + 1, dtype=np.int64)
-        top, bot = self.heights_at(steps, b)
-        f = k * np.maximum(top - bot - length[None, :b], 0.0)
-        return np.repeat(f[:, None, :], 2, axis=1)
-
-    def __call__(self, first: int, count: int, b: int) -> tuple[ComplexArray, ComplexArray]:
-        steps = np.arange(first, first + count + 1, dtype=np.int64)
-        top, bot = self.heights_at(steps, b)
-        z = np.empty((count + 1, 2, b), dtype=complex)
-        z[:, 0] = 1j * top
-        z[:, 1] = 1j * bot
-        return z[1:], np.diff(z, axis=0)
-
-
-def _line_time_step(chain: Chain, settings: ChainSettings) -> float:
-    """Automatic step: the stability limit times the safety factor, rounded down so that the
-    output step is a whole number of steps (so batches with different steps share one grid)."""
-    if settings.time_step_s is not None:
-        return chain.time_step(settings)
-    limit = settings.safety_factor * float(chain.stable_time_step().min())
-    return settings.output_step_s / math.ceil(settings.output_step_s / limit)
-
-
-def _simulate_group(
-    cat: _Record,
-    droppers: IntArray,
-    wire: DropperWire,
-    settings: ChainSettings,
-    windows: tuple[FloatArray, FloatArray],
-    clamps: ClampCompliance | None,
-    fem_stiffness_n_m: float,
-    progress: Callable[[float], None] | None = None,
-) -> DropperResult:
-    """One batch (runs in the caller or in a worker process); ``windows``: (start, end) [s]."""
-    start, end = windows
-    lengths = cat.dropper_length_m[droppers]
-    chain = Chain(lengths, wire, settings.n_segments)
-    dt = _line_time_step(chain, settings)
-    n_steps = np.maximum(np.round((end - start) / dt).astype(np.int64), 1)
-    order = np.argsort(-n_steps, kind="stable")
-    chain = chain.subset(order)
-    s_start = start[order]
-    ends = _HermiteEnds(
-        cat.time_step_s,
-        float(cat.time_s[0]),
-        (cat.mw_height_m[droppers[order]], cat.cw_height_m[droppers[order]]),
-        (cat.mw_velocity_m_s[droppers[order]], cat.cw_velocity_m_s[droppers[order]]),
-        s_start,
-        dt,
-    )
-    top0, bot0 = ends.heights_at(np.zeros(1, dtype=np.int64), chain.n_droppers)
-    z0 = chain.equilibrium(1j * top0[0], 1j * bot0[0])
-    # the ends may already move: start every node with the velocity that interpolates the two
-    # ends' along the chain (a rigid-like motion), not at rest, to avoid a spurious jerk
-    v_top, v_bot = ends.velocities_at_start(chain.n_droppers)
-    frac = np.linspace(0.0, 1.0, chain.n + 1)[None, :]
-    v0 = (1j * (v_top[:, None] * (1.0 - frac) + v_bot[:, None] * frac)).astype(np.complex128)
-    if clamps is not None:
-        ends.spring = (fem_stiffness_n_m, chain.length_m)
-        res = run_prescribed(
-            chain,
-            dt,
-            n_steps[order],
-            z0,
-            ends,
-            settings,
-            s_start,
-            droppers[order],
-            clamps=clamps.take(order),
-            reference_pull=ends.pull,
-            v0=v0,
-            progress=progress,
-        )
-    else:
-        res = run_prescribed(
-            chain, dt, n_steps[order], z0, ends, settings, s_start, droppers[order], v0=v0, progress=progress
-        )
-    note = (
-        "clamps: the FEM record plus the wires' local compliance (clamp mass, 2 sqrt(T rho), T (1/a + 1/b))"
-        if clamps is not None
-        else "clamps: rigid, the FEM record (no line given): a persistent sideways swing then stretches the dropper"
-    )
-    return replace(_take(res, np.argsort(order)), notes=(note,))
-
-
 @dataclass(frozen=True)
 class _Record:
     """The few CatenaryResult arrays a batch needs (what a worker process receives)."""
@@ -327,50 +197,72 @@ class _Record:
     dropper_length_m: FloatArray
 
 
-def _take(res: DropperResult, order: IntArray) -> DropperResult:
-    """The droppers of ``res`` in the given order (every per-dropper array reordered)."""
-    n = res.n_droppers
-    kwargs: dict[str, Any] = {}
-    for f in fields(res):
-        value = getattr(res, f.name)
-        if isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == n:
-            kwargs[f.name] = value[order]
-    return replace(res, **kwargs)
+def _simulate_one(
+    cat: _Record,
+    j: int,
+    wire: DropperWire,
+    settings: ChainSettings,
+    window: tuple[float, float],
+    clamps: ClampCompliance | None,
+    fem_stiffness_n_m: float,
+) -> ChainHistory:
+    """Dropper j of the record over its window [start, end] s, on its own step (its stability
+    limit): nothing in it depends on which other droppers are simulated, or where."""
+    start, end = window
+    length = float(cat.dropper_length_m[j])
+    chain = Chain([length], wire, settings.n_segments)
+    dt = float(own_time_step(chain, settings)[0])
+    n_steps = max(round((end - start) / dt), 1)
+    k_out, n_out, k_lat, n_lat = output_layout(dt, n_steps, settings)
+    n_steps = (n_out - 1) * k_out
+    t0, h = float(cat.time_s[0]), cat.time_step_s
+    top_y, top_v = cat.mw_height_m[j], cat.mw_velocity_m_s[j]
+    bot_y, bot_v = cat.cw_height_m[j], cat.cw_velocity_m_s[j]
+    z = chain.equilibrium(1j * hermite(start, t0, h, top_y, top_v), 1j * hermite(start, t0, h, bot_y, bot_v))[0]
+    # the ends may already move: start every node with the velocity that interpolates the two
+    # ends' along the chain (a rigid-like motion), not at rest, to avoid a spurious jerk
+    x = (start - t0) / h
+    i = min(max(int(np.floor(x)), 0), top_y.size - 2)
+    s = min(max(x - i, 0.0), 1.0)
+    v_top = top_v[i] * (1 - s) + top_v[i + 1] * s
+    v_bot = bot_v[i] * (1 - s) + bot_v[i + 1] * s
+    frac = np.linspace(0.0, 1.0, chain.n + 1)
+    u = (1j * (v_top * (1.0 - frac) + v_bot * frac)).astype(np.complex128) * dt
+    values = np.empty((n_out, 4))
+    extremes = np.empty((n_out, 2, 4))
+    heights = np.empty((n_out, 2))
+    lateral = np.empty((n_lat if settings.record_lateral else 0, chain.n + 1))
+    c = clamps if clamps is not None else ClampCompliance(np.zeros((2, 1)), np.ones((2, 1)), np.zeros((2, 1)))
+    run_line(
+        n_steps, dt, k_out, k_lat, *KernelParameters.of(chain, 0, dt).args(), z, u,
+        t0, h, top_y, top_v, bot_y, bot_v, start,
+        clamps is not None, c.stiffness_n_m[:, 0].copy(), c.impedance_n_s_m[:, 0].copy(), c.mass_kg[:, 0].copy(),
+        fem_stiffness_n_m, length, values, extremes, heights, lateral,
+    )  # fmt: skip
+    return ChainHistory(values, extremes, heights, lateral, values[0, :2].copy(), dt, n_steps, k_out, k_lat)
 
 
-def _concatenate(parts: list[DropperResult], wall: float) -> DropperResult:
-    """Join batches along the dropper axis, padding the sample axis with NaN."""
-    if len(parts) == 1:
-        return replace(parts[0], wall_s=wall)
-    out: dict[str, object] = {}
-    for f in fields(parts[0]):
-        values = [getattr(p, f.name) for p in parts]
-        first = values[0]
-        if f.name == "time_s" or f.name == "lateral_time_s":
-            width = max(v.shape[1] for v in values)
-            joined = []
-            for v in values:
-                step = (v[:, 1] - v[:, 0])[:, None] if v.shape[1] > 1 else np.zeros((v.shape[0], 1))
-                extra = v[:, -1:] + step * np.arange(1, width - v.shape[1] + 1)[None, :]
-                joined.append(np.concatenate([v, extra], axis=1))
-            out[f.name] = np.concatenate(joined)
-        elif isinstance(first, np.ndarray) and first.ndim >= 2:
-            width = max(v.shape[1] for v in values)
-            padded = []
-            for v in values:
-                pad = [(0, 0)] * v.ndim
-                pad[1] = (0, width - v.shape[1])
-                padded.append(np.pad(v, pad, constant_values=np.nan))
-            out[f.name] = np.concatenate(padded)
-        elif isinstance(first, np.ndarray):
-            out[f.name] = np.concatenate(values)
-        elif f.name == "wall_s":
-            out[f.name] = wall
-        elif f.name == "notes":
-            out[f.name] = tuple(dict.fromkeys(n for v in values for n in v))
-        else:
-            out[f.name] = first
-    return DropperResult(**out)  # type: ignore[arg-type]
+def _simulate_batch(
+    cat: _Record,
+    droppers: IntArray,
+    wire: DropperWire,
+    settings: ChainSettings,
+    windows: tuple[FloatArray, FloatArray],
+    clamps: ClampCompliance | None,
+    fem_stiffness_n_m: float,
+    progress: Callable[[float], None] | None = None,
+) -> list[ChainHistory]:
+    """The droppers one after another (in the caller or in a worker process); ``progress``
+    gets the share of the batch's dropper-seconds done after each dropper."""
+    start, end = windows
+    weight = np.cumsum(end - start) / max(float(np.sum(end - start)), 1e-300)
+    out = []
+    for k, j in enumerate(droppers):
+        one = None if clamps is None else clamps.take([k])
+        out.append(_simulate_one(cat, int(j), wire, settings, (float(start[k]), float(end[k])), one, fem_stiffness_n_m))
+        if progress is not None:
+            progress(float(weight[k]))
+    return out
 
 
 class _Stopped(Exception):
@@ -382,11 +274,18 @@ _SHARED: dict[str, Any] = {}
 
 
 def _attach_shared(shares: Any, stop: Any) -> None:
-    """Pool initializer: shared memory is handed to a worker when it starts (inheritance)."""
+    """Pool initializer: shared memory is handed to a worker when it starts (inheritance).
+
+    The worker's BLAS is kept to one thread: a forked worker inherits the parent's BLAS thread
+    pool, whose idle threads spin after every call (the chain's statics use LAPACK) and took
+    the other worker's core; with two workers each ran 7 times slower."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
     _SHARED["shares"], _SHARED["stop"] = shares, stop
 
 
-def _simulate_group_shared(
+def _simulate_batch_shared(
     slot: int,
     cat: _Record,
     droppers: IntArray,
@@ -395,9 +294,9 @@ def _simulate_group_shared(
     windows: tuple[FloatArray, FloatArray],
     clamps: ClampCompliance | None,
     fem_stiffness_n_m: float,
-) -> DropperResult:
-    """:func:`_simulate_group` in a worker process, its progress in ``shares[slot]`` (shared
-    memory the caller reads); stops at the next chunk once the caller sets ``stop``."""
+) -> list[ChainHistory]:
+    """:func:`_simulate_batch` in a worker process, its progress in ``shares[slot]`` (shared
+    memory the caller reads); stops after the current dropper once the caller sets ``stop``."""
     shares, stop = _SHARED["shares"], _SHARED["stop"]
 
     def progress(fraction: float) -> None:
@@ -405,13 +304,20 @@ def _simulate_group_shared(
         if stop.value:
             raise _Stopped
 
-    return _simulate_group(cat, droppers, wire, settings, windows, clamps, fem_stiffness_n_m, progress)
+    return _simulate_batch(cat, droppers, wire, settings, windows, clamps, fem_stiffness_n_m, progress)
 
 
-def _split_groups(lengths: FloatArray, workers: int) -> list[IntArray]:
-    """Droppers split into ``workers`` batches of similar length (so of similar time step)."""
-    order = np.argsort(-lengths, kind="stable")
-    return [g for g in np.array_split(order, workers) if g.size]
+def _split_batches(cost: FloatArray, workers: int) -> list[IntArray]:
+    """Positions split into ``workers`` batches of similar total cost (longest first, each to the
+    least loaded batch). The split only sets how the work is shared: every dropper's result is
+    its own, whichever batch runs it."""
+    load = np.zeros(workers)
+    members: list[list[int]] = [[] for _ in range(workers)]
+    for k in np.argsort(-cost, kind="stable"):
+        w = int(np.argmin(load))
+        members[w].append(int(k))
+        load[w] += cost[k]
+    return [np.array(sorted(m), dtype=np.int64) for m in members if m]
 
 
 def simulate_line(
@@ -430,10 +336,11 @@ def simulate_line(
     :class:`DropperWire` with the FEM's dropper stiffness. ``line``: the line the catenary run
     simulated; when given, the clamps yield to the chain's extra pull through the wires'
     local impedance (:func:`clamp_compliance`), otherwise they follow the record rigidly.
-    ``workers`` > 1 runs that many batches (split by dropper length) in parallel processes.
-    ``progress(fraction)`` is called as the batches advance (about every 0.1 s of wall time); an
-    exception it raises (a cancelled job) stops every batch within a chunk and propagates.
-    Deterministic for given inputs and ``workers``.
+    ``workers`` > 1 shares the droppers among that many processes. ``progress(fraction)`` is
+    called as the droppers are done (about every 0.1 s of wall time with workers); an exception
+    it raises (a cancelled job) stops every batch after its current dropper and propagates.
+    Deterministic: each dropper is stepped on its own, at its own stability limit, so its result
+    is the same alone, with any other droppers and with any number of workers, bit for bit.
     """
     t0 = time.perf_counter()
     n_all = catenary.dropper_length_m.size
@@ -445,70 +352,75 @@ def simulate_line(
     k_fem = infer_dropper_stiffness_n_m(catenary)
     if wire is None:
         wire = DropperWire(axial_stiffness_n_m=k_fem)
-    clamps_all = None if line is None else clamp_compliance(line, catenary, np.arange(n_all))
     settings = settings or LINE_SETTINGS
     window = window or LineWindow()
+    clamps = None if line is None else clamp_compliance(line, catenary, idx)
     arrays = _Record(**{f.name: getattr(catenary, f.name) for f in fields(_Record)})
     start, end = dropper_windows(catenary, idx, window)
-    groups = _split_groups(catenary.dropper_length_m[idx], min(workers, idx.size))
-
-    def group_clamps(sel: IntArray) -> ClampCompliance | None:
-        return None if clamps_all is None else clamps_all.take(sel)
-
-    if len(groups) == 1:
-        parts = [_simulate_group(arrays, idx, wire, settings, (start, end), group_clamps(idx), k_fem, progress)]
-        positions = [np.arange(idx.size)]
+    if workers == 1 or idx.size == 1:
+        runs = _simulate_batch(arrays, idx, wire, settings, (start, end), clamps, k_fem, progress)
     else:
-        parts = _run_groups(arrays, idx, groups, wire, settings, (start, end), group_clamps, k_fem, progress)
-        positions = groups
-    res = _concatenate(parts, time.perf_counter() - t0)
-    back = np.argsort(np.concatenate(positions))
-    res = _take(res, back)
-    return replace(res, wall_s=time.perf_counter() - t0)
+        cost = (end - start) / own_time_step(Chain(catenary.dropper_length_m[idx], wire, settings.n_segments), settings)
+        batches = _split_batches(cost, min(workers, idx.size))
+        parts = _run_batches(arrays, idx, batches, wire, settings, (start, end), clamps, k_fem, progress)
+        runs = [None] * idx.size  # type: ignore[list-item]
+        for batch, part in zip(batches, parts, strict=True):
+            for k, run in zip(batch, part, strict=True):
+                runs[int(k)] = run
+    chain = Chain(catenary.dropper_length_m[idx], wire, settings.n_segments)
+    note = (
+        "clamps: the FEM record plus the wires' local compliance (clamp mass, 2 sqrt(T rho), T (1/a + 1/b))"
+        if line is not None
+        else "clamps: rigid, the FEM record (no line given): a persistent sideways swing then stretches the dropper"
+    )
+    return assemble(
+        chain.length_m, chain.node_arc_m, settings.n_segments, runs, start, idx, time.perf_counter() - t0,
+        notes=(note,),
+    )  # fmt: skip
 
 
-def _run_groups(
+def _run_batches(
     arrays: _Record,
     idx: IntArray,
-    groups: list[IntArray],
+    batches: list[IntArray],
     wire: DropperWire,
     settings: ChainSettings,
     windows: tuple[FloatArray, FloatArray],
-    group_clamps: Callable[[IntArray], ClampCompliance | None],
+    clamps: ClampCompliance | None,
     k_fem: float,
     progress: Callable[[float], None] | None,
-) -> list[DropperResult]:
+) -> list[list[ChainHistory]]:
     """The batches in parallel worker processes, their progress read from shared memory."""
     start, end = windows
     ctx = get_context("fork")
-    shares, stop = ctx.Array("d", len(groups), lock=False), ctx.Value("b", 0, lock=False)
-    weight = np.array([np.sum(end[g] - start[g]) for g in groups])
+    shares, stop = ctx.Array("d", len(batches), lock=False), ctx.Value("b", 0, lock=False)
+    weight = np.array([np.sum(end[b] - start[b]) for b in batches])
     weight = weight / weight.sum()
     with ProcessPoolExecutor(
-        max_workers=len(groups), mp_context=ctx, initializer=_attach_shared, initargs=(shares, stop)
+        max_workers=len(batches), mp_context=ctx, initializer=_attach_shared, initargs=(shares, stop)
     ) as pool:
         futures = [
             pool.submit(
-                _simulate_group_shared,
+                _simulate_batch_shared,
                 k,
                 arrays,
-                idx[g],
+                idx[b],
                 wire,
                 settings,
-                (start[g], end[g]),
-                group_clamps(idx[g]),
+                (start[b], end[b]),
+                None if clamps is None else clamps.take(b),
                 k_fem,
             )
-            for k, g in enumerate(groups)
+            for k, b in enumerate(batches)
         ]
-        pending: set[Future[DropperResult]] = set(futures)
+        pending: set[Future[list[ChainHistory]]] = set(futures)
         try:
             while pending:
                 _, pending = wait(pending, timeout=0.1)
                 if progress is not None:
                     progress(float(np.dot(weight, np.asarray(shares[:]))))
         except BaseException:
-            stop.value = 1  # the batches end at their next chunk; the pool then shuts down
+            stop.value = 1  # the batches end after their current dropper; the pool then shuts down
             raise
         return [f.result() for f in futures]
 

@@ -34,14 +34,16 @@ import numpy as np
 
 from .dropper import (
     Chain,
+    ChainHistory,
     ChainSettings,
     DropperResult,
     DropperWire,
     FloatArray,
-    _assemble,
-    _Recorder,
+    KernelParameters,
+    assemble,
     output_layout,
 )
+from .dropper_kernel import run_rig
 from .line import GRAVITY_M_S2, require, require_non_negative, require_positive
 
 TopStart = Literal["lifted_equilibrium", "taut_static"]
@@ -175,105 +177,37 @@ def simulate_rig(
     n_steps = max(1, round(rig.duration_s / dt))
     k_out, n_out, k_lat, n_lat = output_layout(dt, n_steps, settings)
     n_steps = (n_out - 1) * k_out
-
-    ker = chain.kernel(dt)
-    ker.set_state(state.lifted)
-    yt, yb, y2 = state.top_start_m, state.bottom_start_m, y2_s + rig.lift_m
-    ut = ub = u2 = 0.0
-    dt2 = dt * dt
-    names = ("top_force", "bottom_force", "top_moment", "bottom_moment", "sensor_force")
-    rec = _Recorder(n_out, k_out, 1, names)
-    heights = np.empty((n_out, 2, 1))
+    z = state.lifted[0].astype(np.complex128)
+    u = np.zeros_like(z)
+    constants = np.array(
+        [k1, k2, c1, c2, s1_static, s2_static, y_ts, y_bs, y2_s, m_top, m_bot, m2, rig.ms1_kg, g], dtype=float
+    )
+    values = np.empty((n_out, 5))
+    extremes = np.empty((n_out, 2, 5))
+    heights = np.empty((n_out, 2))
     mass2 = np.empty(n_out)
-    lateral = np.empty((n_lat if settings.record_lateral else 0, n + 1, 1))
-
-    z, u, du, fp = ker.z, ker.u, ker.du, ker.fpad
-    zi, ui = z[1:-1], u[1:-1]
-    tension, moment = ker.tension, ker.moment
-    forces, drag, drag_every = ker._forces, ker._drag, ker.drag_every
-
-    def rig_accelerations() -> tuple[float, float, float, float]:
-        """Accelerations times dt^2 of the top, m_c1 and m_c2, and the sensor force."""
-        f1 = k1 * (s1_static - (yt - y_ts)) - c1 * ut
-        f_top = f1 + float(fp[1, 0].imag) - m_top * g
-        f2 = k2 * (s2_static + (yb - y_bs) - (y2 - y2_s)) + c2 * (ub - u2)
-        f_bot = -float(fp[-2, 0].imag) - f2 - m_bot * g
-        a_top = f_top / m_top
-        sensor = f1 - rig.ms1_kg * (g + a_top)
-        return a_top * dt2, f_bot / m_bot * dt2, (f2 - m2 * g) / m2 * dt2, sensor
-
-    forces()
-    at, ab, a2, sensor = rig_accelerations()
-    for name, value in zip(names, (tension[0, 0], tension[-1, 0], moment[0, 0], moment[-1, 0], sensor), strict=True):
-        rec.initial(name, np.array([value]))
-    heights[0, :, 0] = (yt, yb)
-    mass2[0] = y2
-    if settings.record_lateral:
-        lateral[0] = z.real
-    chunk = 256 * k_out
-    buf = np.empty((chunk, 5, 1))
-    step, out = 0, 1
-    while step < n_steps:
-        count = min(chunk, n_steps - step)
-        for j in range(count):
-            np.add(ui, du, out=ui)
-            np.add(zi, ui, out=zi)
-            ut += at
-            ub += ab
-            u2 += a2
-            yt += ut
-            yb += ub
-            y2 += u2
-            z[0, 0] = 1j * yt
-            z[n, 0] = 1j * yb
-            u[0, 0] = 1j * ut
-            u[n, 0] = 1j * ub
-            forces()
-            if (step + j) % drag_every == 0:
-                drag()
-            at, ab, a2, sensor = rig_accelerations()
-            row = buf[j, :, 0]
-            row[0] = tension[0, 0]
-            row[1] = tension[-1, 0]
-            row[2] = moment[0, 0]
-            row[3] = moment[-1, 0]
-            row[4] = sensor
-            if (j + 1) % k_out == 0:
-                o = out + j // k_out
-                heights[o, :, 0] = (yt, yb)
-                mass2[o] = y2
-                if settings.record_lateral and o % k_lat == 0:
-                    lateral[o // k_lat] = z.real
-        for i, name in enumerate(names):
-            rec.reduce(name, out, buf[:count, i], 1)
-        out += count // k_out
-        step += count
+    lateral = np.empty((n_lat if settings.record_lateral else 0, n + 1))
+    start = np.array([state.top_start_m, state.bottom_start_m, y2_s + rig.lift_m])
+    run_rig(
+        n_steps, dt, k_out, k_lat, *KernelParameters.of(chain, 0, dt).args(), z, u, constants, start,
+        values, extremes, heights, mass2, lateral,
+    )  # fmt: skip
     st = chain.segment_state(state.taut)["tension_n"]
-    static_t = np.array([[st[0, 0]], [st[0, -1]]])
-    result = _assemble(
-        chain,
-        rec,
-        heights,
-        lateral,
-        k_out,
-        k_lat,
-        n_out,
-        n_lat,
-        dt,
-        np.array([n_steps]),
+    run = ChainHistory(values, extremes, heights, lateral, np.array([st[0, 0], st[0, -1]]), dt, n_steps, k_out, k_lat)
+    result = assemble(
+        chain.length_m,
+        chain.node_arc_m,
+        n,
+        [run],
         np.zeros(1),
-        static_t,
         np.zeros(1, dtype=np.int64),
         time.perf_counter() - t_wall,
-        extra={
-            "sensor_force_n": rec.values["sensor_force"].T.copy(),
-            "sensor_force_extremes_n": np.transpose(rec.extremes["sensor_force"], (2, 0, 1)).copy(),
-            "mass2_height_m": mass2[None, :].copy(),
-            "notes": (
-                f"rig damping ratios k1 {rig.k1_damping_ratio:g}, k2 {rig.k2_damping_ratio:g}; "
-                f"top start: {rig.top_start}",
-            ),
-        },
+        sensor_force_n=values[None, :, 4].copy(),
+        sensor_force_extremes_n=extremes[None, :, :, 4].copy(),
+        mass2_height_m=mass2[None, :].copy(),
+        notes=(
+            f"rig damping ratios k1 {rig.k1_damping_ratio:g}, k2 {rig.k2_damping_ratio:g}; top start: {rig.top_start}",
+        ),
     )
     return result, state
 

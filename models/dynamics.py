@@ -405,7 +405,7 @@ class _Stepper:
             sel = np.arange(start, min(rows, start + batch))
             dofs = np.unique(np.concatenate([idx[r, : k[r]] for r in sel]))
             lo, cols = self.inverse_columns(dofs)
-            for r in sel:
+            for r in sel.tolist():
                 vals = np.zeros((cols.shape[0], 4))
                 vals[:, : k[r]] = cols[:, np.searchsorted(dofs, idx[r, : k[r]])]
                 wlo, whi = _window(np.abs(vals).max(axis=1))

@@ -112,26 +112,35 @@ def test_rigid_clamps_pump_the_tension(catenary) -> None:
     assert abs(np.mean(mean_comp[late]) / np.mean(fem[late]) - 1.0) < 0.1
 
 
-def test_workers_give_the_same_result(catenary) -> None:
-    short = _shortened(catenary, 0.4)
-    sel = [0, 1, 2, 3]
-    one = simulate_line(short, sel, line=EN50318_LINE)
-    two = simulate_line(short, sel, line=EN50318_LINE, workers=2)
-    # the batches differ (so do their steps), the physics does not
-    peaks_one = np.nanmax(one.top_force_extremes_n, axis=(1, 2))
-    peaks_two = np.nanmax(two.top_force_extremes_n, axis=(1, 2))
-    assert np.allclose(peaks_one, peaks_two, rtol=0.02)
-    again = simulate_line(short, sel, line=EN50318_LINE)
-    assert np.array_equal(one.top_force_n, again.top_force_n, equal_nan=True)
+@pytest.mark.parametrize("line", [EN50318_LINE, None], ids=["compliant-clamps", "rigid-clamps"])
+def test_a_dropper_alone_equals_the_same_dropper_in_any_batch(catenary, line) -> None:
+    """Bit for bit: a dropper's result depends on nothing but its own inputs, not on the droppers
+    simulated with it nor on how they are shared among workers (each chain runs on its own, at
+    its own stability limit). With rigid clamps a batch step once moved long droppers' damage
+    by 20-33 %."""
+    short = _shortened(catenary, 1.2)
+    sel = [0, 4, 8, 9, 17, 22]
+    batch = simulate_line(short, sel, line=line)
+    two = simulate_line(short, sel, line=line, workers=2)
+    for name in ("top_force_extremes_n", "bottom_moment_extremes_nm", "lateral_m", "time_s"):
+        assert np.array_equal(getattr(batch, name), getattr(two, name), equal_nan=True), name
+    for k, d in enumerate(sel):
+        alone = simulate_line(short, [d], line=line)
+        n = int(alone.n_samples[0])
+        assert int(batch.n_samples[k]) == n and batch.time_step_s[k] == alone.time_step_s[0]
+        for name in ("top_force_extremes_n", "bottom_force_extremes_n", "top_moment_extremes_nm", "top_height_m"):
+            assert np.array_equal(getattr(batch, name)[k, :n], getattr(alone, name)[0, :n]), (d, name)
+    assert np.unique(batch.time_step_s).size > 1  # droppers of different lengths step differently
 
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_progress_is_reported_and_a_raising_callback_stops_the_run(catenary, workers: int) -> None:
-    short = _shortened(catenary, 0.6)
-    sel = [0, 1, 2, 3]
+    short = _shortened(catenary, 1.5)
+    sel = list(range(12))
     seen: list[float] = []
     res = simulate_line(short, sel, line=EN50318_LINE, workers=workers, progress=seen.append)
-    assert len(seen) >= 3
+    # in the caller: once per dropper; with workers: as the caller polls them (every 0.1 s)
+    assert len(seen) == len(sel) if workers == 1 else len(seen) >= 2
     assert all(0.0 <= f <= 1.0 for f in seen) and seen == sorted(seen)
     assert seen[-1] == pytest.approx(1.0)
     plain = simulate_line(short, sel, line=EN50318_LINE, workers=workers)

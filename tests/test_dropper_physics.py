@@ -27,17 +27,17 @@ def run_fixed_ends(
     """Leapfrog with both end nodes held; returns sideways positions (and total energies)."""
     chain = kernel.chain
     z, u, du = kernel.z, kernel.u, kernel.du
-    zi, ui = z[1:-1], u[1:-1]
+    zi, ui, dui = z[:, 1:-1], u[:, 1:-1], du[:, 1:-1]
     kernel.forces()
     xs, es = [], []
     for k in range(n_steps):
         u_old = u.copy() if energy else None
-        np.add(ui, du, out=ui)
+        np.add(ui, dui, out=ui)
         if energy:
             assert u_old is not None
             v = 0.5 * (u_old + u) / kernel.dt  # velocity at step k
-            kin = 0.5 * np.sum(chain.node_mass.T * (v.real**2 + v.imag**2), axis=0)
-            es.append(kin + chain.potential_energy(z.T.copy()))
+            kin = 0.5 * np.sum(chain.node_mass * (v.real**2 + v.imag**2), axis=1)
+            es.append(kin + chain.potential_energy(z.copy()))
         np.add(zi, ui, out=zi)
         kernel.forces()
         kernel.drag_impulse()
@@ -59,10 +59,10 @@ def test_hanging_dropper_tension_equals_weight_below() -> None:
     assert rel.max() < 1e-3
     assert rel.max() < 1e-5  # what the model actually reaches (Newton to round-off)
     # the dynamic kernel sees the same equilibrium: no acceleration of any interior node
-    ker = chain.kernel(1e-5)
+    ker = ChainKernel(chain, 1e-5)
     ker.set_state(z)
     ker.forces()
-    accel = np.abs(ker.du) / ker.dt**2
+    accel = np.abs(ker.du[:, 1:-1]) / ker.dt**2
     assert accel.max() < 1e-6 * GRAVITY_M_S2
 
 
@@ -84,8 +84,8 @@ def test_kernel_force_is_minus_energy_gradient() -> None:
     ker = ChainKernel(chain, 1e-6)
     ker.set_state(z)
     ker.forces()
-    expected = (chain.internal_force(z)[:, 1:-1].T) * (ker.dt**2 / chain.m_seg) + ker.g_dt2
-    assert np.abs(ker.du - expected).max() < 1e-12 * np.abs(expected).max()
+    expected = chain.internal_force(z)[:, 1:-1] * (ker.dt**2 / chain.m_seg[:, None]) + 1j * ker.g_dt2
+    assert np.abs(ker.du[:, 1:-1] - expected).max() < 1e-12 * np.abs(expected).max()
 
 
 def test_sideways_modes_of_a_taut_dropper_are_string_modes() -> None:
@@ -104,12 +104,12 @@ def test_sideways_modes_of_a_taut_dropper_are_string_modes() -> None:
     dt = 0.9 * float(chain.stable_time_step().min())
     f_string = modes / (2 * span) * np.sqrt(t_static / mu)
     n_steps = int(12 / f_string[0] / dt)
-    ker = chain.kernel(dt)
+    ker = ChainKernel(chain, dt)
     ker.set_state(z)
     xs, _ = run_fixed_ends(ker, n_steps)
     t = (np.arange(n_steps) + 1) * dt
     for k in range(3):
-        q = xs[:, :, k] @ shapes[k]  # modal coordinate of mode k in dropper k
+        q = xs[:, k, :] @ shapes[k]  # modal coordinate of mode k in dropper k
         sign = np.signbit(q)
         idx = np.flatnonzero(sign[1:] != sign[:-1])
         tc = t[idx] - q[idx] * dt / (q[idx + 1] - q[idx])  # interpolated zero crossings
@@ -172,7 +172,7 @@ def test_energy_is_conserved_to_second_order() -> None:
     errors = []
     for factor in (1.0, 0.5):
         dt = dt0 * factor
-        ker = chain.kernel(dt)
+        ker = ChainKernel(chain, dt)
         ker.set_state(z0)
         _, e = run_fixed_ends(ker, int(duration / dt), every=1000, energy=True)
         swing = e.max() - e.min()
@@ -190,9 +190,9 @@ def test_stable_step_estimate_is_sharp_enough() -> None:
     z0 = chain.equilibrium(0j, -1j * (0.52 + 80.0 / 1e5))
     limit = float(chain.stable_time_step()[0])
     for factor, stable in ((0.9, True), (1.15, False)):
-        ker = chain.kernel(factor * limit)
+        ker = ChainKernel(chain, factor * limit)
         ker.set_state(z0)
-        ker.z[10:20] += 1e-6  # seed every mode
+        ker.z[:, 10:20] += 1e-6  # seed every mode
         with np.errstate(all="ignore"):
             xs, _ = run_fixed_ends(ker, 4000, every=400)
         finite = bool(np.all(np.isfinite(xs))) and float(np.nanmax(np.abs(xs))) < 1.0
@@ -205,19 +205,19 @@ def test_slack_chain_buckles_towards_its_rest_bow() -> None:
     chain = Chain([length], DropperWire(), 30)
     z0 = chain.equilibrium(0j, -1j * (length + 1e-3))
     dt = 0.9 * float(chain.stable_time_step().min())
-    ker = chain.kernel(dt)
+    ker = ChainKernel(chain, dt)
     ker.set_state(z0)
     speed = 1.0  # m/s closing, the bottom end rising
     n_steps = int(0.02 / dt)
-    z, u, du = ker.z, ker.u, ker.du
+    z, u, du = ker.z[0], ker.u[0], ker.du[0]
     ker.forces()
     for _ in range(n_steps):
-        np.add(u[1:-1], du, out=u[1:-1])
+        np.add(u[1:-1], du[1:-1], out=u[1:-1])
         np.add(z[1:-1], u[1:-1], out=z[1:-1])
         z[-1] += 1j * speed * dt
         u[-1] = 1j * speed * dt
         ker.forces()
-    mid = z[15, 0].real
+    mid = z[15].real
     assert math.isfinite(mid)
     assert mid > 0.005  # towards +x (the bow side): about 10 mm after 20 mm of closing in 20 ms
 
@@ -230,3 +230,25 @@ def test_small_chains_work(n: int) -> None:
     assert abs(t[-1] / (50.0 + 0.5 * 0.0885 * GRAVITY_M_S2 / n) - 1.0) < 1e-5
     settings = ChainSettings(n_segments=n)
     assert chain.time_step(settings) == pytest.approx(0.9 * float(chain.stable_time_step()[0]))
+
+
+def test_incremental_hinge_angles_stay_within_round_off_of_atan2() -> None:
+    """The stepping tracks each hinge angle by increments; after 20 ms of buckling and swinging
+    they equal the angles taken afresh from the positions (atan2) to round-off."""
+    length = 1.0
+    chain = Chain([length], DropperWire(), 30)
+    z0 = chain.equilibrium(0j, -1j * (length + 1e-3))
+    dt = 0.9 * float(chain.stable_time_step().min())
+    ker = ChainKernel(chain, dt)
+    ker.set_state(z0)
+    z, u, du = ker.z[0], ker.u[0], ker.du[0]
+    ker.forces()
+    for _ in range(int(0.02 / dt)):
+        np.add(u[1:-1], du[1:-1], out=u[1:-1])
+        np.add(z[1:-1], u[1:-1], out=z[1:-1])
+        z[-1] += 1j * dt  # closing at 1 m/s: the chain buckles and swings
+        u[-1] = 1j * dt
+        ker.forces()
+    fresh = chain.segment_state(ker.z)["turn_rad"]
+    assert np.abs(fresh).max() > 0.05  # it did bend
+    np.testing.assert_allclose(ker.angles_rad(), fresh, rtol=0, atol=1e-13)
