@@ -1,0 +1,250 @@
+"""Lives from ensembles of passages: expected damage, its standard error, member lives, ranking
+probabilities and remaining life (docs/lives.md).
+
+A traffic mix has train types t = 1..T with n_t passages a year; each type is simulated as K
+passages (members k) whose inputs are drawn from the type's scatter. For every dropper j (and
+each of its two end fittings) the members give damages D[t, k, j] per passage. Then
+
+    expected damage per passage of type t   d_t = mean_k D[t, k, j]  (with control variates:
+                                            :func:`mean_and_se`)
+    expected damage per year                Y   = sum_t n_t d_t
+    its standard error                      SE  = sqrt(sum_t n_t^2 s_t^2 / K)   (s_t: member std)
+    life (from the mean)                    L   = 1 / (gamma_life Y)
+    member life                             L_k = 1 / (gamma_life sum_t n_t D[t, k, j])
+
+The member lives are the lives of a line on which every passage of each type were its member
+k: their P10 / P90 show how much one passage scatters, the standard error how well K members
+fix the mean. The probability of a dropper being among the most critical is the share of
+bootstrap resamples of the members (per type, with replacement, from a seed) in which its
+expected damage ranks among the first ``top``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validation import check_at_least, check_positive
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+__all__ = ["EnsembleLives", "RemainingLife", "ensemble_lives", "mean_and_se", "remaining_life"]
+
+
+@dataclass(frozen=True, eq=False)
+class EnsembleLives:
+    """Per dropper (axis 0 of every array): the ensemble's statistics at the critical end."""
+
+    critical_end: NDArray[np.int64]
+    """Index of the end fitting with the larger expected damage per year."""
+    damage_per_passage: FloatArray
+    """(types, droppers) expected damage per passage of each type, d_t."""
+    damage_per_passage_se: FloatArray
+    """(types, droppers) its standard error, s_t / sqrt(K)."""
+    damage_per_year: FloatArray
+    """Expected damage per year, Y = sum_t n_t d_t."""
+    damage_per_year_se: FloatArray
+    life_years: FloatArray
+    """1 / (gamma_life Y); inf for no damage."""
+    life_years_ci95: FloatArray
+    """(droppers, 2): the life at Y + 1.96 SE and at Y - 1.96 SE (inf where that is <= 0)."""
+    member_life_years: FloatArray
+    """(members, droppers) L_k."""
+    life_years_p10: FloatArray
+    life_years_p90: FloatArray
+    prob_top: FloatArray
+    """Probability of being among the ``top`` most damaged of the eligible droppers (0 for the
+    others), from ``bootstrap`` resamples of the members."""
+    top: int
+    bootstrap: int
+    members: int
+
+
+def _life(damage_per_year: FloatArray, gamma: float) -> FloatArray:
+    with np.errstate(divide="ignore"):
+        return np.where(damage_per_year > 0, 1.0 / (gamma * np.maximum(damage_per_year, 1e-300)), math.inf)
+
+
+def mean_and_se(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+    """Mean of members ``y`` (members, droppers) and its standard error, with control variates.
+
+    ``controls`` (members, p): inputs of the members whose mean is known to be zero (standard
+    normal draws of the speed and the static forces). The damage is regressed on them, y_k =
+    mu + beta . xi_k + e_k (least squares), and mu is the estimate: the part of the members'
+    scatter that follows the controls (a fast member does more damage) then no longer enters the
+    mean's error, because the controls' own sample mean is known to be off its true value (zero).
+    The standard error is that of the intercept, sqrt(s^2 [(X^T X)^-1]_00) with s^2 = RSS / (K - 1
+    - p). Unbiased when y is linear in the controls, consistent otherwise (Glasserman, Monte
+    Carlo Methods in Financial Engineering, 2004, sec. 4.1). Without controls (or with fewer than
+    p + 3 members) the plain mean and std / sqrt(K).
+    """
+    k = y.shape[0]
+    p = 0 if controls is None else controls.shape[1]
+    if p == 0 or k < p + 3:
+        return y.mean(axis=0), y.std(axis=0, ddof=1) / math.sqrt(k)
+    assert controls is not None
+    x = np.concatenate([np.ones((k, 1)), controls], axis=1)
+    xtx_inv = np.linalg.pinv(x.T @ x)
+    beta = xtx_inv @ (x.T @ y)
+    resid = y - x @ beta
+    s2 = np.sum(resid**2, axis=0) / (k - 1 - p)
+    return beta[0], np.sqrt(s2 * xtx_inv[0, 0])
+
+
+def ensemble_lives(
+    damage: ArrayLike,
+    passages_per_year: ArrayLike,
+    *,
+    controls: Sequence[ArrayLike] | None = None,
+    safety_factor_life: float = 1.0,
+    eligible: ArrayLike | None = None,
+    top: int = 5,
+    bootstrap: int = 2000,
+    seed: int = 0,
+) -> EnsembleLives:
+    """Statistics of member damages ``damage`` (types, members, droppers, ends) per passage.
+
+    ``passages_per_year`` (types,): n_t. ``controls``: per type, (members, p_t) the members'
+    standard normal input draws, used as control variates (:func:`mean_and_se`). ``eligible``
+    (droppers,) bool: which droppers may be ranked among the most critical (default all).
+    Deterministic for a given ``seed``.
+    """
+    d = np.asarray(damage, dtype=float)
+    if d.ndim != 4:
+        raise ValueError(f"damage: must have shape (types, members, droppers, ends), got {d.shape}")
+    n_types, k, n_drop, _ = d.shape
+    if k < 2:
+        raise ValueError(f"damage: an ensemble needs at least 2 members for its spread, got {k}")
+    if not np.all(np.isfinite(d)) or np.any(d < 0):
+        raise ValueError("damage: must be finite and >= 0")
+    n = np.asarray(passages_per_year, dtype=float)
+    if n.shape != (n_types,) or not np.all(np.isfinite(n)) or np.any(n <= 0):
+        raise ValueError(f"passages_per_year: must be {n_types} finite numbers > 0, got {n!r}")
+    xi: list[FloatArray] | None = None
+    if controls is not None:
+        xi = [np.asarray(c, dtype=float).reshape(k, -1) if np.size(c) else np.zeros((k, 0)) for c in controls]
+        if len(xi) != n_types or not all(np.all(np.isfinite(c)) for c in xi):
+            raise ValueError(f"controls: must be {n_types} finite arrays of shape ({k}, p)")
+    gamma = check_at_least("safety_factor_life", safety_factor_life, 1.0)
+    top = int(check_positive("top", top))
+    ok = np.ones(n_drop, dtype=bool) if eligible is None else np.asarray(eligible, dtype=bool)
+    if ok.shape != (n_drop,):
+        raise ValueError(f"eligible: must have shape ({n_drop},), got {ok.shape}")
+
+    def estimate(sample: FloatArray, t: int, rows: IntArray | None = None) -> tuple[FloatArray, FloatArray]:
+        c = None if xi is None else (xi[t] if rows is None else xi[t][rows])
+        flat = sample.reshape(sample.shape[0], -1)
+        mu, se = mean_and_se(flat, c)
+        return np.maximum(mu, 0.0).reshape(sample.shape[1:]), se.reshape(sample.shape[1:])
+
+    mean_te = np.array([estimate(d[t], t)[0] for t in range(n_types)])  # (types, droppers, ends)
+    year_e = np.zeros((n_drop, 2))
+    for t in range(n_types):
+        year_e = year_e + n[t] * mean_te[t]
+    end = np.argmax(year_e, axis=1)
+    pick = np.arange(n_drop)
+    dc = d[:, :, pick, end]  # (types, members, droppers) at the critical end
+    per_passage = np.empty((n_types, n_drop))
+    per_passage_se = np.empty((n_types, n_drop))
+    for t in range(n_types):
+        per_passage[t], per_passage_se[t] = estimate(dc[t], t)
+    # sums written out in the order of the types, so that a mix is exactly the sum of its parts
+    per_year = np.zeros(n_drop)
+    var_year = np.zeros(n_drop)
+    for t in range(n_types):
+        per_year = per_year + n[t] * per_passage[t]
+        var_year = var_year + (n[t] * per_passage_se[t]) ** 2
+    per_year_se = np.sqrt(var_year)
+    life = _life(per_year, gamma)
+    ci = np.stack([_life(per_year + 1.96 * per_year_se, gamma), _life(per_year - 1.96 * per_year_se, gamma)], axis=1)
+    member_year = np.zeros((k, n_drop))
+    for t in range(n_types):
+        member_year = member_year + n[t] * dc[t]
+    member_life = _life(member_year, gamma)
+    with np.errstate(invalid="ignore"):
+        p10, p90 = np.percentile(member_life, [10.0, 90.0], axis=0)
+    p10, p90 = np.where(np.isnan(p10), math.inf, p10), np.where(np.isnan(p90), math.inf, p90)
+    rng = np.random.default_rng(seed)
+    counts = np.zeros(n_drop)
+    eligible_idx = np.flatnonzero(ok)
+    m = min(top, eligible_idx.size)
+    for _ in range(bootstrap):
+        resampled = np.zeros(n_drop)
+        for t in range(n_types):
+            rows = np.asarray(rng.integers(0, k, size=k), dtype=np.int64)
+            resampled += n[t] * estimate(dc[t, rows], t, rows)[0]
+        ranked = eligible_idx[np.argsort(-resampled[eligible_idx], kind="stable")[:m]]
+        counts[ranked] += 1.0
+    return EnsembleLives(
+        critical_end=end.astype(np.int64),
+        damage_per_passage=per_passage,
+        damage_per_passage_se=per_passage_se,
+        damage_per_year=per_year,
+        damage_per_year_se=per_year_se,
+        life_years=life,
+        life_years_ci95=ci,
+        member_life_years=member_life,
+        life_years_p10=p10,
+        life_years_p90=p90,
+        prob_top=counts / max(bootstrap, 1),
+        top=top,
+        bootstrap=bootstrap,
+        members=k,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class RemainingLife:
+    """Per dropper: damage consumed so far, what is left, and when it runs out."""
+
+    consumed_damage: FloatArray
+    """Miner damage consumed (with the load factor, without the life factor)."""
+    allowed_damage: float
+    """1 / gamma_life: the damage at which the dropper is due."""
+    remaining_years: FloatArray
+    """(allowed - consumed) / Y, 0 when already due, inf without damage."""
+    due_year: FloatArray | None
+    """reference_year + remaining_years (None without a reference year)."""
+
+
+def remaining_life(
+    damage_per_year: ArrayLike,
+    *,
+    years_in_service: float = 0.0,
+    consumed_damage: ArrayLike | None = None,
+    safety_factor_life: float = 1.0,
+    reference_year: float | None = None,
+) -> RemainingLife:
+    """Remaining life after ``years_in_service`` under the same traffic, or after a given
+    ``consumed_damage`` per dropper (NaN entries: from the years in service)."""
+    y = np.asarray(damage_per_year, dtype=float)
+    if y.ndim != 1 or not np.all(np.isfinite(y)) or np.any(y < 0):
+        raise ValueError("damage_per_year: must be a 1-D array of finite numbers >= 0")
+    years = float(years_in_service)
+    if not math.isfinite(years) or years < 0:
+        raise ValueError(f"years_in_service: must be a finite number >= 0, got {years_in_service!r}")
+    gamma = check_at_least("safety_factor_life", safety_factor_life, 1.0)
+    consumed = years * y
+    if consumed_damage is not None:
+        given = np.asarray(consumed_damage, dtype=float)
+        if given.shape != y.shape:
+            raise ValueError(f"consumed_damage: must have shape {y.shape}, got {given.shape}")
+        if np.any(given[~np.isnan(given)] < 0) or np.any(np.isinf(given)):
+            raise ValueError("consumed_damage: must be finite numbers >= 0 (NaN: from the years in service)")
+        consumed = np.where(np.isnan(given), consumed, given)
+    allowed = 1.0 / gamma
+    left = np.maximum(allowed - consumed, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        remaining = np.where(y > 0, left / np.maximum(y, 1e-300), np.where(left > 0, math.inf, 0.0))
+    due = None
+    if reference_year is not None:
+        ref = float(reference_year)
+        if not math.isfinite(ref):
+            raise ValueError(f"reference_year: must be finite, got {reference_year!r}")
+        due = ref + remaining
+    return RemainingLife(consumed, allowed, remaining, due)
