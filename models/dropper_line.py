@@ -55,7 +55,7 @@ from .dropper import (
 )
 from .dropper_kernel import hermite, run_line
 from .dynamics import CatenaryResult
-from .line import Line, require, require_non_negative, require_positive
+from .line import GRAVITY_M_S2, Line, require, require_non_negative, require_positive
 
 LINE_SETTINGS = ChainSettings(output_step_s=5.0e-4, lateral_step_s=5.0e-3)
 """Line-mode defaults: samples every 0.5 ms (extremes over every step kept), shapes every 5 ms."""
@@ -114,6 +114,27 @@ def dropper_windows(
     end = np.minimum(t[last] + window.settle_s, t[-1])
     end = np.maximum(end, np.minimum(start + window.settle_s, t[-1]))
     return start, end
+
+
+AMBIENT_SIDEWAYS_M = 1.0e-3
+"""RMS of a dropper's ambient sideways motion in its first mode before a train arrives [m].
+
+An assumption, not a measurement (none was found): wind and the trains before leave every
+dropper swinging sideways by millimetres, far below its 40-70 mm bow when it goes slack and
+above the planar model's exact rest. Its role is to sample the phase of the swing when a
+dropper snaps taut, which no input fixes (docs/dropper.md, Convergence); the ensemble mean is
+insensitive to its size (docs/lives.md)."""
+
+
+def ambient_sideways_states(rng: np.random.Generator, n: int, rms_m: float = AMBIENT_SIDEWAYS_M) -> FloatArray:
+    """(n, 2) ambient sideways states (a, b) of n droppers (:func:`simulate_line`'s ``sideways_m``).
+
+    The wind-driven sideways vibration of a lightly damped dropper is a stationary, narrowband
+    Gaussian process in its first mode; at any instant its position and velocity / omega_1 are
+    independent and normal with the same variance: a, b ~ N(0, rms^2).
+    """
+    require_non_negative(rms_m, "rms_m")
+    return rms_m * rng.standard_normal((n, 2))
 
 
 def spliced_history(result: DropperResult, catenary: CatenaryResult, k: int, name: str) -> FloatArray:
@@ -205,9 +226,14 @@ def _simulate_one(
     window: tuple[float, float],
     clamps: ClampCompliance | None,
     fem_stiffness_n_m: float,
+    sideways_m: tuple[float, float] | None = None,
 ) -> ChainHistory:
     """Dropper j of the record over its window [start, end] s, on its own step (its stability
-    limit): nothing in it depends on which other droppers are simulated, or where."""
+    limit): nothing in it depends on which other droppers are simulated, or where.
+
+    ``sideways_m`` = (a, b): an ambient sideways state at the window's start, in the first taut
+    sideways mode: x = a sin(pi s / L), v = b omega_1 sin(pi s / L), omega_1 = (pi / L)
+    sqrt(T / mu) at the starting tension (:func:`ambient_sideways_states`)."""
     start, end = window
     length = float(cat.dropper_length_m[j])
     chain = Chain([length], wire, settings.n_segments)
@@ -228,6 +254,13 @@ def _simulate_one(
     v_bot = bot_v[i] * (1 - s) + bot_v[i + 1] * s
     frac = np.linspace(0.0, 1.0, chain.n + 1)
     u = (1j * (v_top * (1.0 - frac) + v_bot * frac)).astype(np.complex128) * dt
+    if sideways_m is not None:
+        shape = np.sin(np.pi * frac)
+        mu = wire.mass_per_length_kg_m
+        tension = max(float(chain.segment_state(z[None])["tension_n"].mean()), mu * GRAVITY_M_S2 * length)
+        omega = np.pi / length * np.sqrt(tension / mu)
+        z = z + sideways_m[0] * shape
+        u = u + sideways_m[1] * omega * shape * dt
     values = np.empty((n_out, 4))
     extremes = np.empty((n_out, 2, 4))
     heights = np.empty((n_out, 2))
@@ -251,6 +284,7 @@ def _simulate_batch(
     clamps: ClampCompliance | None,
     fem_stiffness_n_m: float,
     progress: Callable[[float], None] | None = None,
+    sideways_m: FloatArray | None = None,
 ) -> list[ChainHistory]:
     """The droppers one after another (in the caller or in a worker process); ``progress``
     gets the share of the batch's dropper-seconds done after each dropper."""
@@ -259,7 +293,9 @@ def _simulate_batch(
     out = []
     for k, j in enumerate(droppers):
         one = None if clamps is None else clamps.take([k])
-        out.append(_simulate_one(cat, int(j), wire, settings, (float(start[k]), float(end[k])), one, fem_stiffness_n_m))
+        side = None if sideways_m is None else (float(sideways_m[k, 0]), float(sideways_m[k, 1]))
+        window = (float(start[k]), float(end[k]))
+        out.append(_simulate_one(cat, int(j), wire, settings, window, one, fem_stiffness_n_m, side))
         if progress is not None:
             progress(float(weight[k]))
     return out
@@ -294,6 +330,7 @@ def _simulate_batch_shared(
     windows: tuple[FloatArray, FloatArray],
     clamps: ClampCompliance | None,
     fem_stiffness_n_m: float,
+    sideways_m: FloatArray | None,
 ) -> list[ChainHistory]:
     """:func:`_simulate_batch` in a worker process, its progress in ``shares[slot]`` (shared
     memory the caller reads); stops after the current dropper once the caller sets ``stop``."""
@@ -304,7 +341,7 @@ def _simulate_batch_shared(
         if stop.value:
             raise _Stopped
 
-    return _simulate_batch(cat, droppers, wire, settings, windows, clamps, fem_stiffness_n_m, progress)
+    return _simulate_batch(cat, droppers, wire, settings, windows, clamps, fem_stiffness_n_m, progress, sideways_m)
 
 
 def _split_batches(cost: FloatArray, workers: int) -> list[IntArray]:
@@ -329,6 +366,7 @@ def simulate_line(
     line: Line | None = None,
     workers: int = 1,
     progress: Callable[[float], None] | None = None,
+    sideways_m: npt.ArrayLike | None = None,
 ) -> DropperResult:
     """Multibody load histories of the droppers of a catenary run (the service's entry point).
 
@@ -341,6 +379,9 @@ def simulate_line(
     it raises (a cancelled job) stops every batch after its current dropper and propagates.
     Deterministic: each dropper is stepped on its own, at its own stability limit, so its result
     is the same alone, with any other droppers and with any number of workers, bit for bit.
+    ``sideways_m`` (n_droppers, 2): each dropper's ambient sideways state at its window's start
+    (modal amplitudes of position and velocity, :func:`ambient_sideways_states`); default at
+    rest in the plane.
     """
     t0 = time.perf_counter()
     n_all = catenary.dropper_length_m.size
@@ -357,12 +398,17 @@ def simulate_line(
     clamps = None if line is None else clamp_compliance(line, catenary, idx)
     arrays = _Record(**{f.name: getattr(catenary, f.name) for f in fields(_Record)})
     start, end = dropper_windows(catenary, idx, window)
+    side = None
+    if sideways_m is not None:
+        side = np.asarray(sideways_m, dtype=float)
+        require(side.shape == (idx.size, 2), "sideways_m", f"must have shape ({idx.size}, 2), got {side.shape}")
+        require(bool(np.all(np.isfinite(side))), "sideways_m", "must be finite")
     if workers == 1 or idx.size == 1:
-        runs = _simulate_batch(arrays, idx, wire, settings, (start, end), clamps, k_fem, progress)
+        runs = _simulate_batch(arrays, idx, wire, settings, (start, end), clamps, k_fem, progress, side)
     else:
         cost = (end - start) / own_time_step(Chain(catenary.dropper_length_m[idx], wire, settings.n_segments), settings)
         batches = _split_batches(cost, min(workers, idx.size))
-        parts = _run_batches(arrays, idx, batches, wire, settings, (start, end), clamps, k_fem, progress)
+        parts = _run_batches(arrays, idx, batches, wire, settings, (start, end), clamps, k_fem, progress, side)
         runs = [None] * idx.size  # type: ignore[list-item]
         for batch, part in zip(batches, parts, strict=True):
             for k, run in zip(batch, part, strict=True):
@@ -389,6 +435,7 @@ def _run_batches(
     clamps: ClampCompliance | None,
     k_fem: float,
     progress: Callable[[float], None] | None,
+    sideways_m: FloatArray | None,
 ) -> list[list[ChainHistory]]:
     """The batches in parallel worker processes, their progress read from shared memory."""
     start, end = windows
@@ -410,6 +457,7 @@ def _run_batches(
                 (start[b], end[b]),
                 None if clamps is None else clamps.take(b),
                 k_fem,
+                None if sideways_m is None else sideways_m[b],
             )
             for k, b in enumerate(batches)
         ]

@@ -21,6 +21,7 @@ contact between ``run_from_m`` and ``run_to_m``; the run ends when the last one 
 
 from __future__ import annotations
 
+import functools
 import itertools
 import time
 from collections.abc import Callable
@@ -165,6 +166,13 @@ def _pantograph_static(train: Train, p: int, lam: float, head_height_m: float, k
     return u
 
 
+@functools.lru_cache(maxsize=4)
+def cached_model(line: Line, element_length_m: float) -> CatenaryModel:
+    """:func:`models.catenary.build_model`, kept for the next run on the same line in this process
+    (ensemble members and study cases share the line's model and its factorised matrices)."""
+    return build_model(line, element_length_m)
+
+
 def simulate(
     line_or_model: Line | CatenaryModel,
     train: Train,
@@ -181,7 +189,7 @@ def simulate(
     if isinstance(line_or_model, CatenaryModel):
         model = line_or_model
     else:
-        model = build_model(line_or_model, settings.element_length_m)
+        model = cached_model(line_or_model, settings.element_length_m)
     t_build = time.perf_counter()
     line, mesh = model.line, model.mesh
     run_from, run_to = settings.run_window_m(line)
@@ -238,6 +246,10 @@ def simulate(
     )
 
 
+_SHARED: dict[tuple[int, float, float], tuple[CatenaryModel, dict[str, object]]] = {}
+"""What :class:`_Stepper` shares between runs on one model at one step (in this process)."""
+
+
 class _Stepper:
     """Generalized-alpha stepping of the catenary and pantographs (module docstring).
 
@@ -248,14 +260,29 @@ class _Stepper:
 
     def __init__(self, model: CatenaryModel, train: Train, settings: SimulationSettings) -> None:
         self.model, self.train = model, train
+        self.k_c = settings.contact_stiffness_n_m
+        self.speed = train.speed_m_s
+        key = (id(model), settings.time_step_s, settings.spectral_radius)
+        cached = _SHARED.get(key)
+        if cached is None or cached[0] is not model:
+            self._linear(model, settings)
+            shared = {k: v for k, v in self.__dict__.items() if k not in ("model", "train", "k_c", "speed")}
+            _SHARED[key] = (model, shared)
+            while len(_SHARED) > 4:  # a few lines at a time (a study's variants)
+                _SHARED.pop(next(iter(_SHARED)))
+        else:
+            self.__dict__.update(cached[1])
+        self._pantographs(train)
+
+    def _linear(self, model: CatenaryModel, settings: SimulationSettings) -> None:
+        """Everything that depends on the model and the step only (shared by every train that
+        runs on the model: the ensemble members of a traffic type differ in speed and forces)."""
         ga = GeneralizedAlpha(settings.spectral_radius)
         dt = settings.time_step_s
         am, af, beta, gamma = ga.alpha_m, ga.alpha_f, ga.beta, ga.gamma
         self.af, self.gf = af, 1.0 - af
         c_m, c_c, c_k = ga.coefficients(dt)
-        self.k_c = settings.contact_stiffness_n_m
         self.k_d = k_d = model.dropper_stiffness_n_m
-        self.speed = train.speed_m_s
         nf, nd = model.free.size, model.dropper_mw.size
         mw, cw = model.dropper_mw, model.dropper_cw
         a_mat = sp.csr_matrix(
@@ -325,8 +352,13 @@ class _Stepper:
                 [ib, -ib, -ib * dt, -ib * c1],
             ]
         )
-        # Pantographs: u_free = T @ [u; u'; u''].ravel() + t - af lam s0, u = u_free - gf lam s0,
-        # padded to the largest number of masses (zero rows and columns for the missing ones).
+        self.pantograph_rows = (c_m, c_c, c_k, p_mass, w, p_stiff)
+        self.tables: dict[bytes, _PackedTable] = {}
+
+    def _pantographs(self, train: Train) -> None:
+        """Pantographs: u_free = T @ [u; u'; u''].ravel() + t - af lam s0, u = u_free - gf lam s0,
+        padded to the largest number of masses (zero rows and columns for the missing ones)."""
+        c_m, c_c, c_k, p_mass, w, p_stiff = self.pantograph_rows
         n_p = len(train.pantographs)
         nm = max(p.n_masses for p in train.pantographs)
         self.p_tmat = np.zeros((n_p, nm, 3 * nm))
@@ -468,7 +500,10 @@ class _Stepper:
         elem, weights = self.contact_weights(positions.ravel())
         elem = elem.reshape(n_p, n_steps)
         weights = weights.reshape(n_p, n_steps, 4)
-        tab = self.element_table(elem[on_wire])
+        wanted = np.unique(elem[on_wire])
+        tab = self.tables.get(wanted.tobytes())
+        if tab is None:
+            tab = self.tables[wanted.tobytes()] = self.element_table(wanted)
         rows = tab.row_of[elem]
         # Hermite weights on each element's free DOFs (in the order of its table entry); only
         # elements at a constrained end of the wire have fewer than four
@@ -650,4 +685,4 @@ def _initial_static(
     return x
 
 
-__all__ = ["CatenaryResult", "SimulationSettings", "quiet_front", "simulate"]
+__all__ = ["CatenaryResult", "SimulationSettings", "cached_model", "quiet_front", "simulate"]

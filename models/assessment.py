@@ -1,0 +1,649 @@
+"""The dropper-fatigue assessment as a Python API: a traffic mix, ensembles of passages, lives
+with their confidence, remaining life (docs/lives.md). No HTTP and no pydantic in here; the
+service (:mod:`service.pipeline`) wraps :func:`assess`.
+
+A line carries train types (:class:`TrainType`: pantographs, timetable speed, trains a day and
+how their passages scatter). Each type is simulated as an ensemble of K passages
+(:class:`Ensemble`), each a whole catenary + multibody-dropper + fatigue run (a *member*,
+:func:`run_member`) whose inputs are drawn, from a seed, from the stated scatter:
+
+* the speed, normal around the timetable speed (sigma ``speed_sigma_m_s``);
+* each pantograph's static force, normal around its nominal value (relative sigma
+  ``static_force_sigma``, default 0);
+* every dropper's ambient sideways state in its first mode when its slack window opens
+  (:func:`models.dropper_line.ambient_sideways_states`, RMS ``Ensemble.ambient_sideways_m``):
+  wind and earlier trains leave droppers swinging by millimetres, and that state sets the
+  phase of the sideways swing when the dropper snaps taut again.
+
+A member's draws depend on the seed, the type's name and the member's number only, so the same
+request gives the same numbers however the members are spread over processes or a Dask
+cluster, a type's members are the same alone or in a mix, and cases of a study that differ in
+speed share their random numbers. :mod:`fatigue.ensemble` turns the members' damages into
+expected damage per year with its standard error, lives and their spread, the probability of
+being among the most critical droppers, and remaining life.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from fatigue import MeanStressCorrection, Section, SNCurve, assess_history
+from fatigue.ensemble import EnsembleLives, RemainingLife, ensemble_lives, remaining_life
+
+from .dropper import ChainSettings
+from .dropper_line import AMBIENT_SIDEWAYS_M, LINE_SETTINGS, ambient_sideways_states, simulate_line, spliced_history
+from .dynamics import CatenaryResult, SimulationSettings, simulate
+from .en50318 import evaluate
+from .line import Line, require, require_finite, require_non_negative, require_positive
+from .pantograph import Train
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+Report = Callable[[str, float], None]
+
+DEFAULT_SPEED_SIGMA_M_S = 2.0 / 3.6
+"""Scatter of the actual speed around the timetable speed: sigma 2 km/h (at most 10 % of the
+speed, :func:`default_speed_sigma_m_s`). An assumption (no published distribution was found;
+speed supervision holds trains within a few km/h of the timetable speed); an input."""
+
+
+def default_speed_sigma_m_s(speed_m_s: float) -> float:
+    """The default speed scatter: 2 km/h, at most 10 % of the speed."""
+    return min(DEFAULT_SPEED_SIGMA_M_S, 0.1 * speed_m_s)
+
+
+DEFAULT_MEMBERS = 32
+"""Passages per train type (docs/lives.md, Precision: on the reference line the standard error
+of the five most critical droppers' expected damage is below 10 % from 32 members on; at 16 the
+most scattered of them, 8-1, has 12 %)."""
+
+MAX_MEMBERS = 256
+
+
+def dropper_id(span: int, k: int) -> str:
+    """Dropper k (1-based, along the span) of span ``span`` (1-based): ``"5-3"``."""
+    return f"{span}-{k}"
+
+
+# --------------------------------------------------------------------------------------------
+# Inputs
+
+
+@dataclass(frozen=True)
+class TrainType:
+    """A train type of the traffic: its pantographs (and their spacing), timetable speed, trains
+    a day, and how its passages scatter (SI units)."""
+
+    name: str
+    train: Train
+    """Pantographs with their nominal static forces and offsets; ``train.speed_m_s`` is the
+    timetable speed."""
+    trains_per_day: float
+    speed_sigma_m_s: float | None = None
+    """Default: :func:`default_speed_sigma_m_s`."""
+    static_force_sigma: float = 0.0
+    """Relative sigma of each pantograph's static force (its adjustment tolerance)."""
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.name, str) and 0 < len(self.name) <= 60, "name", "must be 1 to 60 characters")
+        require(isinstance(self.train, Train), "train", "must be a Train")
+        require_positive(self.trains_per_day, "trains_per_day")
+        sigma = self.speed_scatter_m_s
+        require_non_negative(sigma, "speed_sigma_m_s")
+        require(
+            sigma <= 0.2 * self.train.speed_m_s,
+            "speed_sigma_m_s",
+            f"must be at most 20 % of the timetable speed, got {sigma:g} m/s",
+        )
+        require_non_negative(self.static_force_sigma, "static_force_sigma")
+        require(self.static_force_sigma <= 0.3, "static_force_sigma", "must be at most 0.3 (30 %)")
+
+    @property
+    def speed_scatter_m_s(self) -> float:
+        """The speed's standard deviation: the given one or :func:`default_speed_sigma_m_s`."""
+        if self.speed_sigma_m_s is None:
+            return default_speed_sigma_m_s(self.train.speed_m_s)
+        return float(self.speed_sigma_m_s)
+
+
+@dataclass(frozen=True)
+class Ensemble:
+    """K passages per train type, their seed, and the ambient sideways state they sample."""
+
+    members: int = DEFAULT_MEMBERS
+    seed: int = 0
+    ambient_sideways_m: float = AMBIENT_SIDEWAYS_M
+
+    def __post_init__(self) -> None:
+        require(
+            isinstance(self.members, int) and not isinstance(self.members, bool) and 2 <= self.members <= MAX_MEMBERS,
+            "members",
+            f"must be an integer in [2, {MAX_MEMBERS}], got {self.members!r}",
+        )
+        require(
+            isinstance(self.seed, int) and not isinstance(self.seed, bool) and 0 <= self.seed < 2**63,
+            "seed",
+            f"must be an integer in [0, 2^63), got {self.seed!r}",
+        )
+        require_non_negative(self.ambient_sideways_m, "ambient_sideways_m")
+        require(self.ambient_sideways_m <= 0.02, "ambient_sideways_m", "must be at most 0.02 m")
+
+
+@dataclass(frozen=True)
+class FatigueSetup:
+    """The S-N curve and how the loads are turned into damage."""
+
+    curve: SNCurve
+    mean_stress: MeanStressCorrection = field(default_factory=MeanStressCorrection)
+    section: Section | None = None
+    """Required with a stress-based curve (amplitude in MPa)."""
+    use_moments: bool = False
+    """Stress curve: add the bending stress of the end moments (both fibres)."""
+    safety_factor_load: float = 1.0
+    safety_factor_life: float = 1.0
+
+    def __post_init__(self) -> None:
+        stress = self.curve.amplitude_unit == "MPa"
+        require(not stress or self.section is not None, "section", "required with a stress-based curve")
+        require(
+            stress or self.section is None,
+            "section",
+            f"curve {self.curve.name!r} is load-based: it takes no section",
+        )
+        require(not self.use_moments or stress, "use_moments", "bending stress needs a stress-based curve")
+        require_finite(self.safety_factor_load, "safety_factor_load")
+        require(self.safety_factor_load >= 1.0, "safety_factor_load", "must be >= 1")
+        require_finite(self.safety_factor_life, "safety_factor_life")
+        require(self.safety_factor_life >= 1.0, "safety_factor_life", "must be >= 1")
+
+
+@dataclass(frozen=True)
+class InService:
+    """How long the droppers have served under this traffic (for the remaining life).
+
+    ``consumed_damage``: (dropper id, Miner damage) pairs measured or known otherwise; the
+    other droppers' consumed damage is ``years`` times their expected damage per year.
+    ``reference_year``: the calendar year of now, to date when each dropper is due."""
+
+    years: float = 0.0
+    consumed_damage: tuple[tuple[str, float], ...] = ()
+    reference_year: float | None = None
+
+    def __post_init__(self) -> None:
+        require_non_negative(self.years, "years")
+        object.__setattr__(self, "consumed_damage", tuple((str(k), float(v)) for k, v in self.consumed_damage))
+        for i, (_, v) in enumerate(self.consumed_damage):
+            require(math.isfinite(v) and v >= 0, f"consumed_damage[{i}]", f"must be finite and >= 0, got {v!r}")
+        if self.reference_year is not None:
+            require_finite(self.reference_year, "reference_year")
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """A whole assessment: the line, its traffic, the fatigue model, numerics and options."""
+
+    line: Line
+    traffic: tuple[TrainType, ...]
+    fatigue: FatigueSetup
+    days_per_year: float = 365.0
+    settings: SimulationSettings = field(default_factory=SimulationSettings)
+    dropper_segments: int = 30
+    dropper_ids: tuple[str, ...] | None = None
+    dropper_spans: tuple[int, int] | None = None
+    analysis_spans: tuple[int, int] | None = None
+    """Spans of the contact-force statistics (default: the middle two)."""
+    ensemble: Ensemble = field(default_factory=Ensemble)
+    run_in_spans: int | None = None
+    """Spans at the start whose droppers see the model's start, not the line (default: the
+    rule of :func:`edge_spans`)."""
+    run_out_spans: int | None = None
+    include_edges_in_critical: bool = False
+    in_service: InService | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "traffic", tuple(self.traffic))
+        require(len(self.traffic) >= 1, "traffic", "needs at least one train type")
+        names = [t.name for t in self.traffic]
+        for i, name in enumerate(names):
+            require(name not in names[:i], f"traffic[{i}].name", f"duplicate train type name {name!r}")
+        require_positive(self.days_per_year, "days_per_year")
+        require(self.days_per_year <= 366, "days_per_year", "must be <= 366")
+        n = self.line.n_spans
+        for name, value in (("run_in_spans", self.run_in_spans), ("run_out_spans", self.run_out_spans)):
+            if value is not None:
+                require(
+                    isinstance(value, int) and not isinstance(value, bool) and 0 <= value < n,
+                    name,
+                    f"must be an integer in [0, {n}), got {value!r}",
+                )
+        run_in, run_out = edge_spans(self)
+        require(run_in + run_out < n, "run_out_spans", f"run-in and run-out leave no span of the {n} spans")
+
+    @property
+    def passages_per_year(self) -> FloatArray:
+        """n_t: passages of each type a year."""
+        return np.array([t.trains_per_day * self.days_per_year for t in self.traffic])
+
+
+def edge_spans(a: Assessment) -> tuple[int, int]:
+    """Run-in and run-out spans (docs/lives.md, Along the line): the given ones, or the rule
+    measured on the EN 50318 line extended to 30 spans (250 and 300 km/h): the loads build up
+    over the first ``RUN_IN_SPANS`` spans after the model's start (about 5 spans at 250 km/h, 10
+    at 300 km/h) and the last ``RUN_OUT_SPANS`` see its end (1 to 2 spans). On a line too short
+    for both, the run-in is shortened first (its droppers carry less than steady loads, the
+    run-out's more), so that one span stays between them."""
+    n = a.line.n_spans
+    run_in = RUN_IN_SPANS if a.run_in_spans is None else a.run_in_spans
+    run_out = RUN_OUT_SPANS if a.run_out_spans is None else a.run_out_spans
+    while run_in + run_out >= n:
+        if a.run_in_spans is None and run_in > 0:
+            run_in -= 1
+        elif a.run_out_spans is None and run_out > 0:
+            run_out -= 1
+        else:
+            break
+    return run_in, run_out
+
+
+RUN_IN_SPANS = 10
+"""Default run-in spans: the build-up measured at 300 km/h (docs/lives.md, Along the line)."""
+RUN_OUT_SPANS = 2
+"""Default run-out spans: the end effect measured at 250 km/h (docs/lives.md, Along the line)."""
+
+STEADY_SPANS = RUN_IN_SPANS + RUN_OUT_SPANS + 1
+"""A line of fewer spans has no span with steady loads (the summary warns)."""
+
+
+def selected_droppers(a: Assessment) -> IntArray:
+    """Indices (into the line's droppers, span-major) of the droppers the assessment asks for."""
+    per_span = len(a.line.dropper_positions_m)
+    n_all = a.line.n_spans * per_span
+    span = np.arange(n_all) // per_span + 1
+    k = np.arange(n_all) % per_span + 1
+    keep = np.ones(n_all, dtype=bool)
+    if a.dropper_spans is not None:
+        keep &= (span >= a.dropper_spans[0]) & (span <= a.dropper_spans[1])
+    if a.dropper_ids is not None:
+        wanted = set(a.dropper_ids)
+        keep &= np.array([dropper_id(int(s), int(kk)) in wanted for s, kk in zip(span, k, strict=True)])
+    return np.flatnonzero(keep).astype(np.int64)
+
+
+def analysis_section_m(a: Assessment) -> tuple[float, float]:
+    span_m = a.line.span_length_m
+    if a.analysis_spans is None:
+        first = max(1, a.line.n_spans // 2)
+        spans = (first, min(a.line.n_spans, first + 1))
+    else:
+        spans = a.analysis_spans
+    return (spans[0] - 1) * span_m, spans[1] * span_m
+
+
+# --------------------------------------------------------------------------------------------
+# One member
+
+
+@dataclass(frozen=True)
+class MemberDraws:
+    """The inputs of member k of a train type."""
+
+    train: Train
+    ambient_m: FloatArray
+    """(droppers of the line, 2) ambient sideways states."""
+    controls: FloatArray
+    """The standard normal draws of the speed and the static forces that were scattered (the
+    control variates of :func:`fatigue.ensemble.mean_and_se`)."""
+
+
+def member_draws(a: Assessment, type_index: int, member: int) -> MemberDraws:
+    """The draws of member ``member`` of train type ``type_index`` (module docstring): from a
+    generator seeded by (seed, crc32 of the type's name, member) only."""
+    tt = a.traffic[type_index]
+    key = (zlib.crc32(tt.name.encode("utf-8")), int(member))
+    rng = np.random.default_rng(np.random.SeedSequence(entropy=a.ensemble.seed, spawn_key=key))
+    z_speed = float(rng.standard_normal())
+    speed = tt.train.speed_m_s + tt.speed_scatter_m_s * z_speed
+    forces = rng.standard_normal(len(tt.train.pantographs))
+    n_droppers = a.line.n_spans * len(a.line.dropper_positions_m)
+    ambient = ambient_sideways_states(rng, n_droppers, a.ensemble.ambient_sideways_m)
+    pantographs = tuple(
+        dataclasses.replace(p, static_force_n=p.static_force_n * max(1.0 + tt.static_force_sigma * float(f), 0.05))
+        for p, f in zip(tt.train.pantographs, forces, strict=True)
+    )
+    train = dataclasses.replace(tt.train, speed_m_s=max(speed, 0.05 * tt.train.speed_m_s), pantographs=pantographs)
+    controls = ([z_speed] if tt.speed_scatter_m_s > 0 else []) + (list(forces) if tt.static_force_sigma > 0 else [])
+    return MemberDraws(train, ambient, np.array(controls, dtype=float))
+
+
+@dataclass(frozen=True, eq=False)
+class Member:
+    """What one passage (member) gives, per selected dropper and per pantograph."""
+
+    type_index: int
+    member: int
+    speed_m_s: float
+    static_force_n: FloatArray
+    controls: FloatArray
+    """:attr:`MemberDraws.controls`."""
+    damage: FloatArray
+    """(droppers, 2) damage per passage at the top and the bottom fitting."""
+    max_force_n: FloatArray
+    min_force_n: FloatArray
+    fem_max_force_n: FloatArray
+    fem_min_force_n: FloatArray
+    slack_time_s: FloatArray
+    contact: list[dict[str, float]]
+    """EN 50318 statistics of each pantograph over the analysis section."""
+    histories: dict[str, npt.NDArray[Any]] | None = None
+    """The passage's histories and cycles (the representative member only): see
+    :func:`passage_arrays`."""
+
+
+def run_member(
+    a: Assessment, type_index: int, member: int, keep_histories: bool = False, report: Report | None = None
+) -> Member:
+    """One passage of train type ``type_index``: catenary, multibody droppers, fatigue."""
+    quiet: Report = report or (lambda stage, fraction: None)
+    draws = member_draws(a, type_index, member)
+    quiet("catenary", 0.0)
+    cat = simulate(a.line, draws.train, a.settings, progress=lambda f: quiet("catenary", f))
+    idx = selected_droppers(a)
+    quiet("droppers", 0.0)
+    settings: ChainSettings = dataclasses.replace(LINE_SETTINGS, n_segments=a.dropper_segments)
+    mb = simulate_line(
+        cat,
+        droppers=idx,
+        settings=settings,
+        line=a.line,
+        sideways_m=draws.ambient_m[idx],
+        progress=lambda f: quiet("droppers", f),
+    )
+    quiet("fatigue", 0.0)
+    fat = a.fatigue
+    n = idx.size
+    damage = np.zeros((n, 2))
+    extremes = np.zeros((n, 4))
+    cycles: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+    ends: list[str] = []
+    for j, d in enumerate(idx):
+        per_end = {}
+        forces = []
+        for e, end in enumerate(("top", "bottom")):
+            history = spliced_history(mb, cat, j, f"{end}_force")
+            forces.append(history)
+            moment = spliced_history(mb, cat, j, f"{end}_moment") if fat.use_moments else None
+            res = assess_history(
+                history,
+                moment,
+                curve=fat.curve,
+                section=fat.section,
+                mean_stress=fat.mean_stress,
+                residue="repeat",
+                safety_factor_load=fat.safety_factor_load,
+                safety_factor_life=fat.safety_factor_life,
+            )
+            damage[j, e] = res.damage_per_passage
+            per_end[end] = res
+        both = np.concatenate(forces)
+        fem = cat.dropper_force_n[d]
+        extremes[j] = (both.max(), both.min(), fem.max(), fem.min())
+        if keep_histories:
+            end = max(per_end, key=lambda k: per_end[k].damage_per_passage)
+            c = per_end[end].cycles
+            cycles.append((c.ranges, c.means, c.counts))
+            ends.append(end)
+        quiet("fatigue", (j + 1) / n)
+    slack = np.count_nonzero(cat.dropper_force_n[idx] <= 0.0, axis=1) * cat.time_step_s
+    section = analysis_section_m(a)
+    contact = [
+        {"pantograph": p, **evaluate(cat, section, pantograph=p).as_dict()} for p in range(cat.contact_force_n.shape[0])
+    ]
+    return Member(
+        type_index=type_index,
+        member=member,
+        speed_m_s=draws.train.speed_m_s,
+        static_force_n=np.array([p.static_force_n for p in draws.train.pantographs]),
+        controls=draws.controls,
+        damage=damage,
+        max_force_n=extremes[:, 0],
+        min_force_n=extremes[:, 1],
+        fem_max_force_n=extremes[:, 2],
+        fem_min_force_n=extremes[:, 3],
+        slack_time_s=slack.astype(float),
+        contact=contact,
+        histories=passage_arrays(cat, mb, idx, cycles, ends) if keep_histories else None,
+    )
+
+
+def passage_arrays(
+    cat: CatenaryResult,
+    mb: Any,
+    idx: IntArray,
+    cycles: list[tuple[FloatArray, FloatArray, FloatArray]],
+    critical_end: list[str],
+) -> dict[str, npt.NDArray[Any]]:
+    """One passage's histories for plots and the dropper detail (float32 where long)."""
+    offsets = np.cumsum([0] + [c[0].size for c in cycles]).astype(np.int64)
+    return {
+        "time_s": cat.time_s,
+        "pantograph_position_m": cat.pantograph_position_m,
+        "contact_force_n": cat.contact_force_n.astype(np.float32),
+        "support_x_m": cat.support_x_m,
+        "support_uplift_m": cat.support_uplift_m.astype(np.float32),
+        "dropper_index": idx,
+        "fem_force_n": cat.dropper_force_n[idx].astype(np.float32),
+        "mb_time_s": mb.time_s,
+        "mb_samples": mb.n_samples,
+        "mb_top_force_n": mb.top_force_n.astype(np.float32),
+        "mb_bottom_force_n": mb.bottom_force_n.astype(np.float32),
+        "mb_top_moment_nm": mb.top_moment_nm.astype(np.float32),
+        "mb_bottom_moment_nm": mb.bottom_moment_nm.astype(np.float32),
+        "lateral_time_s": mb.lateral_time_s,
+        "lateral_m": mb.lateral_m.astype(np.float32),
+        "node_arc_m": mb.node_arc_m,
+        "cycle_ranges": np.concatenate([c[0] for c in cycles]) if cycles else np.zeros(0),
+        "cycle_means": np.concatenate([c[1] for c in cycles]) if cycles else np.zeros(0),
+        "cycle_counts": np.concatenate([c[2] for c in cycles]) if cycles else np.zeros(0),
+        "cycle_offsets": offsets,
+        "critical_end": np.asarray(critical_end, dtype="U6"),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# The ensemble
+
+
+class Executor(Protocol):
+    """Where members run: anything with ``submit(fn, *args)`` returning a future with
+    ``result()`` (a ``concurrent.futures`` executor, a Dask client)."""
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any) -> Any: ...
+
+
+@dataclass(frozen=True, eq=False)
+class AssessmentResult:
+    """Everything an assessment finds (SI units; per dropper: axis 0 in the order of ``index``)."""
+
+    assessment: Assessment
+    index: IntArray
+    """Selected droppers (indices into the line's, span-major)."""
+    ids: tuple[str, ...]
+    span: IntArray
+    position_m: FloatArray
+    """Along the line, from its first support."""
+    length_m: FloatArray
+    static_force_n: FloatArray
+    edge: tuple[str, ...]
+    """"run-in", "run-out" or "" for each dropper."""
+    lives: EnsembleLives
+    remaining: RemainingLife | None
+    members: list[list[Member]]
+    """members[t][k]."""
+
+    @property
+    def critical(self) -> IntArray:
+        """Positions (into the selected droppers) ranked by expected damage per year, the run-in
+        and run-out droppers left out unless the assessment includes them."""
+        ok = np.array([self.assessment.include_edges_in_critical or not e for e in self.edge])
+        order = np.argsort(-self.lives.damage_per_year, kind="stable")
+        return order[ok[order]]
+
+    def member_damage(self) -> FloatArray:
+        """(types, members, droppers, 2) damage per passage."""
+        return np.array([[m.damage for m in row] for row in self.members])
+
+    def contact_statistics(self) -> list[dict[str, Any]]:
+        """Per train type and pantograph: each EN 50318 statistic's mean and standard deviation
+        over the members."""
+        out = []
+        for t, row in enumerate(self.members):
+            for p in range(len(row[0].contact)):
+                stats = {k: np.array([m.contact[p][k] for m in row]) for k in row[0].contact[p] if k != "pantograph"}
+                out.append(
+                    {
+                        "train_type": self.assessment.traffic[t].name,
+                        "pantograph": p,
+                        "section_m": list(analysis_section_m(self.assessment)),
+                        **{k: float(v.mean()) for k, v in stats.items()},
+                        "std_over_members": {k: float(v.std(ddof=1)) for k, v in stats.items()},
+                    }
+                )
+        return out
+
+
+def assess(
+    a: Assessment,
+    executor: Executor | None = None,
+    workers: int = 1,
+    report: Report | None = None,
+) -> AssessmentResult:
+    """Run the whole assessment: every member of every train type, then the statistics.
+
+    Members run on ``executor`` when given (a process pool, a Dask client), else on a local pool
+    of ``workers`` processes, or here one after another (``workers=1``). The result is the same
+    in every case, bit for bit. ``report(stage, fraction)`` gets ("members", share done).
+    """
+    require(isinstance(workers, int) and workers >= 1, "workers", f"must be an integer >= 1, got {workers!r}")
+    say: Report = report or (lambda stage, fraction: None)
+    k = a.ensemble.members
+    tasks = [(t, m) for t in range(len(a.traffic)) for m in range(k)]
+    say("members", 0.0)
+    results: dict[tuple[int, int], Member] = {}
+    own_pool = None
+    if executor is None and workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+        from multiprocessing import get_context
+
+        own_pool = ProcessPoolExecutor(
+            max_workers=workers, mp_context=get_context("spawn"), initializer=limit_blas_threads
+        )
+        executor = own_pool
+    try:
+        if executor is None:
+            for i, (t, m) in enumerate(tasks):
+                results[(t, m)] = run_member(a, t, m, keep_histories=(t, m) == (0, 0))
+                say("members", (i + 1) / len(tasks))
+        else:
+            futures = [(key, executor.submit(run_member, a, key[0], key[1], key == (0, 0))) for key in tasks]
+            for i, (key, fut) in enumerate(futures):
+                results[key] = fut.result()
+                say("members", (i + 1) / len(tasks))
+    finally:
+        if own_pool is not None:
+            own_pool.shutdown(wait=True, cancel_futures=True)
+    members = [[results[(t, m)] for m in range(k)] for t in range(len(a.traffic))]
+    return summarise(a, members)
+
+
+def limit_blas_threads() -> None:
+    """Pool initializer: one BLAS thread per member process (the members are the parallelism,
+    and idle BLAS threads spin on the other processes' cores)."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+
+
+def summarise(a: Assessment, members: list[list[Member]]) -> AssessmentResult:
+    """The statistics of given members (``members[t][k]``, every type with the same K)."""
+    idx = selected_droppers(a)
+    line = a.line
+    per_span = len(line.dropper_positions_m)
+    span = (idx // per_span + 1).astype(np.int64)
+    k = idx % per_span + 1
+    run_in, run_out = edge_spans(a)
+    edge = tuple("run-in" if s <= run_in else "run-out" if s > line.n_spans - run_out else "" for s in span.tolist())
+    eligible = np.array([a.include_edges_in_critical or not e for e in edge])
+    damage = np.array([[m.damage for m in row] for row in members])
+    lives = ensemble_lives(
+        damage,
+        a.passages_per_year,
+        controls=[np.array([m.controls for m in row]) for row in members],
+        safety_factor_life=a.fatigue.safety_factor_life,
+        eligible=eligible,
+        seed=a.ensemble.seed,
+    )
+    ids = tuple(dropper_id(int(s), int(kk)) for s, kk in zip(span, k, strict=True))
+    remaining = None
+    if a.in_service is not None:
+        given = dict(a.in_service.consumed_damage)
+        unknown = sorted(set(given) - set(ids))
+        if unknown:
+            raise ValueError(f"in_service.consumed_damage: no dropper {unknown[0]!r} among those assessed")
+        consumed = np.array([given.get(i, math.nan) for i in ids])
+        remaining = remaining_life(
+            lives.damage_per_year,
+            years_in_service=a.in_service.years,
+            consumed_damage=consumed,
+            safety_factor_life=a.fatigue.safety_factor_life,
+            reference_year=a.in_service.reference_year,
+        )
+    from .fe import build_mesh  # the droppers' positions and the lengths of the model
+
+    mesh = build_mesh(line, a.settings.element_length_m)
+    in_line = np.flatnonzero(mesh.dropper_in_line)
+    from .dynamics import cached_model
+
+    model = cached_model(line, a.settings.element_length_m)
+    return AssessmentResult(
+        assessment=a,
+        index=idx,
+        ids=ids,
+        span=span,
+        position_m=mesh.x_m[mesh.dropper_nodes[in_line]][idx],
+        length_m=model.design.length_m[in_line][idx],
+        static_force_n=model.static.dropper_force_n[in_line][idx],
+        edge=edge,
+        lives=lives,
+        remaining=remaining,
+        members=members,
+    )
+
+
+__all__ = [
+    "DEFAULT_MEMBERS",
+    "DEFAULT_SPEED_SIGMA_M_S",
+    "Assessment",
+    "AssessmentResult",
+    "Ensemble",
+    "FatigueSetup",
+    "InService",
+    "Member",
+    "TrainType",
+    "assess",
+    "default_speed_sigma_m_s",
+    "dropper_id",
+    "edge_spans",
+    "limit_blas_threads",
+    "member_draws",
+    "run_member",
+    "selected_droppers",
+    "summarise",
+]

@@ -1,0 +1,196 @@
+"""The assessment as a Python API: traffic mixes, ensembles, determinism, Dask, remaining life."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+
+import numpy as np
+import pytest
+
+from fatigue import preset_curve
+from models.assessment import (
+    Assessment,
+    Ensemble,
+    FatigueSetup,
+    InService,
+    TrainType,
+    assess,
+    edge_spans,
+    limit_blas_threads,
+    member_draws,
+    run_member,
+)
+from models.pantograph import Train
+from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
+
+pytestmark = pytest.mark.slow
+
+LINE = dataclasses.replace(EN50318_LINE, n_spans=4)
+CURVE = FatigueSetup(preset_curve("illustrative-dropper-load-k5"))
+SINGLE = TrainType("single", Train.single(300 / 3.6, EN50318_PANTOGRAPH), 80.0)
+DOUBLE = TrainType(
+    "double", Train(280 / 3.6, (EN50318_PANTOGRAPH, EN50318_PANTOGRAPH), (0.0, 120.0)), 40.0, static_force_sigma=0.05
+)
+
+
+def small(*types: TrainType, members: int = 3, **kw: object) -> Assessment:
+    """Spans 2-3 of a 4-span line (the run-in and run-out spans are not simulated at all)."""
+    return Assessment(
+        line=LINE,
+        traffic=types,
+        fatigue=CURVE,
+        dropper_spans=(2, 3),
+        ensemble=Ensemble(members=members, seed=7),
+        run_in_spans=1,
+        run_out_spans=1,
+        **kw,  # type: ignore[arg-type]
+    )
+
+
+@pytest.fixture(scope="module")
+def mix() -> object:
+    return assess(small(SINGLE, DOUBLE), workers=2)
+
+
+def test_draws_depend_on_the_seed_the_type_and_the_member_only() -> None:
+    a = small(SINGLE, DOUBLE)
+    d = member_draws(a, 1, 2)
+    alone = member_draws(small(DOUBLE), 0, 2)
+    assert d.train == alone.train and np.array_equal(d.ambient_m, alone.ambient_m)
+    assert member_draws(a, 1, 3).train.speed_m_s != d.train.speed_m_s
+    other_seed = dataclasses.replace(a, ensemble=Ensemble(members=3, seed=8))
+    assert member_draws(other_seed, 1, 2).train.speed_m_s != d.train.speed_m_s
+    forces = [p.static_force_n for p in d.train.pantographs]
+    assert forces[0] != forces[1] and all(abs(f / 120.0 - 1) < 0.3 for f in forces)
+    assert abs(d.train.speed_m_s * 3.6 - 280) < 10 and d.ambient_m.shape == (36, 2)
+    # the members' scatter follows the stated distributions (many draws)
+    speeds = np.array([member_draws(a, 0, k).train.speed_m_s for k in range(400)]) * 3.6
+    assert speeds.mean() == pytest.approx(300, abs=0.4) and speeds.std() == pytest.approx(2.0, rel=0.15)
+    amps = np.concatenate([member_draws(a, 0, k).ambient_m.ravel() for k in range(20)])
+    assert amps.std() == pytest.approx(1e-3, rel=0.1)
+
+
+def test_a_mix_is_exactly_the_traffic_weighted_sum_of_its_types(mix) -> None:  # type: ignore[no-untyped-def]
+    single, double = assess(small(SINGLE)), assess(small(DOUBLE))
+    d = mix.member_damage()
+    assert np.array_equal(d[0], single.member_damage()[0]) and np.array_equal(d[1], double.member_damage()[0])
+    n_s, n_d = SINGLE.trains_per_day * 365, DOUBLE.trains_per_day * 365
+    cols, end = np.arange(d.shape[2]), mix.lives.critical_end
+    expected = n_s * d[0][:, cols, end].mean(axis=0) + n_d * d[1][:, cols, end].mean(axis=0)
+    assert np.array_equal(mix.lives.damage_per_year, expected)
+    # the double unit's trailing pantograph: a second load event per passage
+    assert np.all(double.lives.damage_per_passage[0] > 0)
+
+
+def test_the_same_assessment_gives_identical_results_however_the_members_run(mix) -> None:  # type: ignore[no-untyped-def]
+    a = small(SINGLE, DOUBLE)
+    serial = assess(a)
+    np.testing.assert_array_equal(serial.member_damage(), mix.member_damage())
+    np.testing.assert_array_equal(serial.lives.prob_top, mix.lives.prob_top)
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=limit_blas_threads) as pool:
+        one = assess(a, executor=pool)
+    np.testing.assert_array_equal(one.member_damage(), mix.member_damage())
+
+
+def test_dask_gives_the_local_pool_result() -> None:
+    from distributed import Client, LocalCluster
+
+    a = small(SINGLE, members=2)
+    local = assess(a, workers=2)
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+        got = assess(a, executor=client)
+    np.testing.assert_array_equal(got.member_damage(), local.member_damage())
+    np.testing.assert_array_equal(got.lives.life_years, local.lives.life_years)
+
+
+def test_one_member_alone_equals_that_member_in_the_ensemble(mix) -> None:  # type: ignore[no-untyped-def]
+    m = run_member(small(SINGLE, DOUBLE), 1, 2)
+    assert np.array_equal(m.damage, mix.members[1][2].damage)
+    assert m.contact == mix.members[1][2].contact
+
+
+def test_lives_statistics_and_the_critical_list(mix) -> None:  # type: ignore[no-untyped-def]
+    lv = mix.lives
+    assert mix.ids[0] == "2-1" and len(mix.ids) == 18 and set(mix.edge) == {""}
+    assert np.all(lv.life_years_ci95[:, 0] < lv.life_years) and np.all(lv.life_years < lv.life_years_ci95[:, 1])
+    assert np.all(lv.damage_per_year_se > 0)
+    assert lv.prob_top.sum() == pytest.approx(5.0)
+    crit = mix.critical
+    assert lv.damage_per_year[crit[0]] == lv.damage_per_year.max()
+    stats = mix.contact_statistics()
+    assert [(s["train_type"], s["pantograph"]) for s in stats] == [("single", 0), ("double", 0), ("double", 1)]
+    assert all(s["std_over_members"]["mean_n"] >= 0 for s in stats)
+
+
+def test_remaining_life_and_the_edges() -> None:
+    a = dataclasses.replace(
+        small(SINGLE, members=2),
+        in_service=InService(years=3.0, consumed_damage=(("2-1", 0.0),), reference_year=2026.0),
+    )
+    r = assess(a)
+    assert r.remaining is not None and r.remaining.due_year is not None
+    y = r.lives.damage_per_year
+    np.testing.assert_allclose(r.remaining.consumed_damage[1:], 3.0 * y[1:], rtol=1e-14)
+    assert r.remaining.consumed_damage[0] == 0.0
+    np.testing.assert_allclose(r.remaining.remaining_years[1:], 1.0 / y[1:] - 3.0, rtol=1e-12)
+    np.testing.assert_allclose(r.remaining.due_year, 2026.0 + r.remaining.remaining_years)
+    # the default edge rule on lines of different lengths (run-in and run-out leave a span)
+    for spans, expected in ((10, (7, 2)), (30, (10, 2)), (13, (10, 2)), (4, (1, 2)), (2, (0, 1)), (1, (0, 0))):
+        line = dataclasses.replace(EN50318_LINE, n_spans=spans)
+        assert edge_spans(Assessment(line=line, traffic=(SINGLE,), fatigue=CURVE)) == expected, spans
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"traffic": ()}, "traffic"),
+        ({"traffic": (SINGLE, SINGLE)}, "traffic[1].name"),
+        ({"run_in_spans": 4}, "run_in_spans"),
+        ({"run_in_spans": 2, "run_out_spans": 2}, "run_out_spans"),
+        ({"days_per_year": 400.0}, "days_per_year"),
+    ],
+)
+def test_bad_assessments_name_the_field(change: dict[str, object], field: str) -> None:
+    kwargs: dict[str, object] = {"line": LINE, "traffic": (SINGLE,), "fatigue": CURVE}
+    kwargs.update(change)
+    with pytest.raises(ValueError, match="^" + re.escape(field)):
+        Assessment(**kwargs)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"members": 1}, "members"),
+        ({"members": 1000}, "members"),
+        ({"seed": -1}, "seed"),
+        ({"ambient_sideways_m": -1e-3}, "ambient"),
+    ],
+)
+def test_bad_ensembles_name_the_field(kwargs: dict[str, object], field: str) -> None:
+    with pytest.raises(ValueError, match=rf"^{field}"):
+        Ensemble(**kwargs)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"speed_sigma_m_s": -1.0}, "speed_sigma_m_s"),
+        ({"speed_sigma_m_s": float("nan")}, "speed_sigma_m_s"),
+        ({"speed_sigma_m_s": 30.0}, "speed_sigma_m_s"),
+        ({"static_force_sigma": -0.1}, "static_force_sigma"),
+        ({"static_force_sigma": float("inf")}, "static_force_sigma"),
+        ({"trains_per_day": 0.0}, "trains_per_day"),
+        ({"name": ""}, "name"),
+    ],
+)
+def test_bad_train_types_name_the_field(kwargs: dict[str, object], field: str) -> None:
+    args: dict[str, object] = {"name": "t", "train": Train.single(80.0, EN50318_PANTOGRAPH), "trains_per_day": 10.0}
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=rf"^{field}"):
+        TrainType(**args)  # type: ignore[arg-type]
