@@ -10,10 +10,18 @@ import dataclasses
 import re
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from typing import Any, TypeVar
 
 from fatigue import MeanStressCorrection, Section, SNCurve, Traffic, preset_curve
+from models.assessment import (
+    Assessment,
+    Ensemble,
+    FatigueSetup,
+    InService,
+    TrainType,
+    default_speed_sigma_m_s,
+    dropper_id,
+)
 from models.dynamics import SimulationSettings
 from models.line import Line, SteadyArm, Wire
 from models.pantograph import Pantograph, Train
@@ -26,6 +34,20 @@ from .schemas import (
     PantographSpec,
     TrainSpec,
 )
+
+__all__ = [
+    "Assessment",
+    "FatigueSetup",
+    "LimitError",
+    "SpecError",
+    "assessment_from_request",
+    "at",
+    "dropper_id",
+    "fatigue_from_spec",
+    "line_from_spec",
+    "traffic_from_spec",
+    "train_from_spec",
+]
 
 Loc = tuple[str | int, ...]
 T = TypeVar("T")
@@ -126,8 +148,8 @@ def line_from_spec(spec: LineSpec) -> Line:
 # --- train ----------------------------------------------------------------------------------
 
 
-def pantograph_from_spec(spec: PantographSpec, i: int) -> Pantograph:
-    prefix: Loc = ("train", "pantographs", i)
+def pantograph_from_spec(spec: PantographSpec, i: int, train: Loc = ("train",)) -> Pantograph:
+    prefix: Loc = (*train, "pantographs", i)
     if isinstance(spec.model, str):
         base = PANTOGRAPH_PRESETS[spec.model]
         with at(prefix):
@@ -149,8 +171,8 @@ def pantograph_from_spec(spec: PantographSpec, i: int) -> Pantograph:
         )
 
 
-def train_from_spec(spec: TrainSpec) -> Train:
-    pantographs = tuple(pantograph_from_spec(p, i) for i, p in enumerate(spec.pantographs))
+def train_from_spec(spec: TrainSpec, prefix: Loc = ("train",)) -> Train:
+    pantographs = tuple(pantograph_from_spec(p, i, prefix) for i, p in enumerate(spec.pantographs))
 
     def rename(loc: Loc) -> Loc:
         if loc and loc[0] == "pantograph_offsets_m":
@@ -159,7 +181,7 @@ def train_from_spec(spec: TrainSpec) -> Train:
             return ("speed_kmh",)
         return loc
 
-    with at(("train",), rename):
+    with at(prefix, rename):
         return Train(
             speed_m_s=spec.speed_kmh / 3.6,
             pantographs=pantographs,
@@ -168,16 +190,6 @@ def train_from_spec(spec: TrainSpec) -> Train:
 
 
 # --- fatigue --------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class FatigueSetup:
-    curve: SNCurve
-    mean_stress: MeanStressCorrection
-    section: Section | None
-    use_moments: bool
-    safety_factor_load: float
-    safety_factor_life: float
 
 
 def fatigue_from_spec(spec: FatigueSpec, prefix: Loc = ("fatigue",)) -> FatigueSetup:
@@ -218,14 +230,15 @@ def fatigue_from_spec(spec: FatigueSpec, prefix: Loc = ("fatigue",)) -> FatigueS
                 use_moments = True
             else:
                 section = Section(area_m2=sec.area_mm2 * 1e-6, stress_concentration=sec.stress_concentration)
-    return FatigueSetup(
-        curve=curve,
-        mean_stress=mean_stress,
-        section=section,
-        use_moments=use_moments,
-        safety_factor_load=spec.safety_factor_load,
-        safety_factor_life=spec.safety_factor_life,
-    )
+    with at(prefix):
+        return FatigueSetup(
+            curve=curve,
+            mean_stress=mean_stress,
+            section=section,
+            use_moments=use_moments,
+            safety_factor_load=spec.safety_factor_load,
+            safety_factor_life=spec.safety_factor_life,
+        )
 
 
 def traffic_from_spec(trains_per_day: float, days_per_year: float, prefix: Loc = ("traffic",)) -> Traffic:
@@ -233,41 +246,69 @@ def traffic_from_spec(trains_per_day: float, days_per_year: float, prefix: Loc =
         return Traffic(trains_per_day=trains_per_day, pantographs_per_train=1, days_per_year=days_per_year)
 
 
+def train_types_from_request(req: AssessmentRequest) -> tuple[TrainType, ...]:
+    """The request's traffic as train types: one (``train`` + ``traffic.trains_per_day``, named
+    "train") or the mix ``traffic.types``."""
+    traffic = req.traffic
+    if traffic.types is not None:
+        if req.train is not None:
+            raise SpecError(("train",), "give either train (with traffic.trains_per_day) or traffic.types, not both")
+        if traffic.trains_per_day is not None:
+            raise SpecError(("traffic", "trains_per_day"), "with traffic.types, give trains_per_day per type")
+        names = [t.name for t in traffic.types]
+        out = []
+        for i, spec in enumerate(traffic.types):
+            if spec.name in names[:i]:
+                raise SpecError(("traffic", "types", i, "name"), f"duplicate train type name {spec.name!r}")
+            out.append(train_type(spec.name, spec.train, spec.trains_per_day, ("traffic", "types", i)))
+        return tuple(out)
+    if req.train is None:
+        raise SpecError(("train",), "required with traffic.trains_per_day (or give a mix as traffic.types)")
+    if traffic.trains_per_day is None:
+        raise SpecError(("traffic", "trains_per_day"), "required with train (or give a mix as traffic.types)")
+    return (train_type("train", req.train, traffic.trains_per_day, ("traffic",), train_prefix=("train",)),)
+
+
+def train_type(
+    name: str, spec: TrainSpec, trains_per_day: float, prefix: Loc, train_prefix: Loc | None = None
+) -> TrainType:
+    train_loc = train_prefix if train_prefix is not None else (*prefix, "train")
+    train = train_from_spec(spec, train_loc)
+
+    def rename(loc: Loc) -> Loc:
+        if loc and loc[0] == "speed_sigma_m_s":
+            return (*train_loc, "speed_sigma_kmh")
+        if loc and loc[0] == "static_force_sigma":
+            return (*train_loc, "static_force_sigma_pct")
+        return (*prefix, *loc)
+
+    with at((), rename):
+        return TrainType(
+            name=name,
+            train=train,
+            trains_per_day=trains_per_day,
+            speed_sigma_m_s=default_speed_sigma_m_s(train.speed_m_s)
+            if spec.speed_sigma_kmh is None
+            else spec.speed_sigma_kmh / 3.6,
+            static_force_sigma=spec.static_force_sigma_pct / 100.0,
+        )
+
+
 # --- the whole request ----------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Assessment:
-    """A validated request as domain objects (SI units)."""
-
-    line: Line
-    train: Train
-    traffic: Traffic
-    fatigue: FatigueSetup
-    settings: SimulationSettings
-    dropper_segments: int
-    dropper_ids: tuple[str, ...] | None
-    dropper_spans: tuple[int, int] | None
-    analysis_spans: tuple[int, int]
 
 
 def assessment_from_request(req: AssessmentRequest) -> Assessment:
     line = line_from_spec(req.line)
-    train = train_from_spec(req.train)
-    traffic = traffic_from_spec(req.traffic.trains_per_day, req.traffic.days_per_year)
+    types = train_types_from_request(req)
     fat = fatigue_from_spec(req.fatigue)
     opts = req.options
     with at(("options",), lambda loc: loc if loc else ()):
         settings = SimulationSettings(time_step_s=opts.time_step_s, element_length_m=opts.element_length_m)
     if opts.element_length_m > line.span_length_m:
         raise SpecError(("options", "element_length_m"), "is longer than a span")
-    if opts.analysis_spans is None:
-        first = max(1, line.n_spans // 2)
-        analysis = (first, min(line.n_spans, first + 1))
-    else:
-        analysis = opts.analysis_spans
-        if not 1 <= analysis[0] <= analysis[1] <= line.n_spans:
-            raise SpecError(("options", "analysis_spans"), f"must satisfy 1 <= first <= last <= {line.n_spans}")
+    analysis = opts.analysis_spans
+    if analysis is not None and not 1 <= analysis[0] <= analysis[1] <= line.n_spans:
+        raise SpecError(("options", "analysis_spans"), f"must satisfy 1 <= first <= last <= {line.n_spans}")
     ids: tuple[str, ...] | None = None
     spans: tuple[int, int] | None = None
     if not isinstance(opts.droppers, str):
@@ -291,19 +332,47 @@ def assessment_from_request(req: AssessmentRequest) -> Assessment:
                         f"unknown dropper id {d!r} (ids are 'span-k', e.g. '5-3')",
                     )
             ids = tuple(opts.droppers.ids)
-    return Assessment(
-        line=line,
-        train=train,
-        traffic=traffic,
-        fatigue=fat,
-        settings=settings,
-        dropper_segments=opts.dropper_segments,
-        dropper_ids=ids,
-        dropper_spans=spans,
-        analysis_spans=analysis,
-    )
+    ens = opts.ensemble
+    with at(("options", "ensemble"), lambda loc: ("ambient_sideways_mm",) if loc == ("ambient_sideways_m",) else loc):
+        ensemble = Ensemble(members=ens.members, seed=ens.seed, ambient_sideways_m=ens.ambient_sideways_mm * 1e-3)
+    in_service = None
+    if req.in_service is not None:
+        spec = req.in_service
+        consumed = tuple((spec.consumed_damage or {}).items())
+        with at(("in_service",), lambda loc: loc if loc and loc[0] != "consumed_damage" else ("consumed_damage",)):
+            in_service = InService(years=spec.years, consumed_damage=consumed, reference_year=spec.reference_year)
+    with at((), _assessment_loc):
+        a = Assessment(
+            line=line,
+            traffic=types,
+            fatigue=fat,
+            days_per_year=req.traffic.days_per_year,
+            settings=settings,
+            dropper_segments=opts.dropper_segments,
+            dropper_ids=ids,
+            dropper_spans=spans,
+            analysis_spans=analysis,
+            ensemble=ensemble,
+            run_in_spans=opts.run_in_spans,
+            run_out_spans=opts.run_out_spans,
+            include_edges_in_critical=opts.include_edges_in_critical,
+            in_service=in_service,
+        )
+    if in_service is not None:
+        per_span = len(line.dropper_positions_m)
+        known_ids = {dropper_id(s, k) for s in range(1, line.n_spans + 1) for k in range(1, per_span + 1)}
+        for key, _ in in_service.consumed_damage:
+            if key not in known_ids:
+                raise SpecError(("in_service", "consumed_damage", key), f"unknown dropper id {key!r}")
+    return a
 
 
-def dropper_id(span: int, k: int) -> str:
-    """Dropper k (1-based, along the span) of span ``span`` (1-based): ``"5-3"``."""
-    return f"{span}-{k}"
+def _assessment_loc(loc: Loc) -> Loc:
+    """Assessment fields -> request paths."""
+    if loc and loc[0] in ("run_in_spans", "run_out_spans"):
+        return ("options", *loc)
+    if loc and loc[0] == "days_per_year":
+        return ("traffic", "days_per_year")
+    if loc and loc[0] == "traffic":
+        return ("traffic", "types", *loc[1:])
+    return loc

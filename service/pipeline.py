@@ -1,13 +1,14 @@
-"""The assessment pipeline: catenary -> multibody droppers -> fatigue (no HTTP in here).
+"""The assessment job: :func:`models.assessment.assess` on the job's executor, and what is stored.
 
-Stages report progress through ``report(stage, fraction)``. The outcome is stored in the job's
-result folder: ``arrays.npz`` (histories, float32 where they are long), ``droppers.json`` (the
-dropper table) and the summary (returned, kept in the job database).
+The domain (traffic mix, ensemble, statistics) is :mod:`models.assessment` and
+:mod:`fatigue.ensemble`; here its result becomes JSON and files. A job's result folder holds
+``arrays.npz`` (the representative passage's histories, float32 where they are long, and every
+member's damage), ``droppers.json`` (the dropper table) and the summary (returned, kept in the
+job database).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from collections.abc import Callable
@@ -18,20 +19,24 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from fatigue import FatigueAssessment, assess_history
-from models.dropper import DropperResult
-from models.dropper_line import LINE_SETTINGS, simulate_line, spliced_history
-from models.dynamics import CatenaryResult, simulate
-from models.en50318 import evaluate
+from models.assessment import (
+    RUN_IN_SPANS,
+    RUN_OUT_SPANS,
+    STEADY_SPANS,
+    Assessment,
+    AssessmentResult,
+    assess,
+    edge_spans,
+)
 
-from .convert import Assessment, assessment_from_request, dropper_id
+from .convert import assessment_from_request
 from .schemas import AssessmentRequest
 
 Report = Callable[[str, float], None]
-FloatArray = npt.NDArray[np.float64]
 
 ARRAYS = "arrays.npz"
 TABLE = "droppers.json"
+ENDS = ("top", "bottom")
 
 
 @dataclass
@@ -41,149 +46,116 @@ class Outcome:
     summary: dict[str, Any]
 
 
-def selected_droppers(a: Assessment, cat: CatenaryResult) -> npt.NDArray[np.int64]:
-    """Indices (into the catenary's line droppers) of the droppers the request asks for."""
-    n_per_span = len(a.line.dropper_positions_m)
-    span = cat.dropper_span
-    k = np.arange(span.size) % n_per_span + 1
-    keep = np.ones(span.size, dtype=bool)
-    if a.dropper_spans is not None:
-        keep &= (span >= a.dropper_spans[0]) & (span <= a.dropper_spans[1])
-    if a.dropper_ids is not None:
-        wanted = set(a.dropper_ids)
-        keep &= np.array([dropper_id(int(s), int(kk)) in wanted for s, kk in zip(span, k, strict=True)])
-    return np.flatnonzero(keep).astype(np.int64)
-
-
 def finite_or_none(x: float) -> float | None:
     """JSON has no infinity: an infinite life is reported as null."""
     return float(x) if math.isfinite(x) else None
 
 
-def stage_catenary(a: Assessment, report: Report) -> CatenaryResult:
-    report("catenary", 0.0)
-    cat = simulate(a.line, a.train, a.settings, progress=lambda f: report("catenary", f))
-    report("catenary", 1.0)
-    return cat
-
-
-def stage_droppers(
-    a: Assessment, cat: CatenaryResult, indices: npt.NDArray[np.int64], report: Report, workers: int = 1
-) -> DropperResult:
-    """Multibody load histories of the selected droppers (indices into the catenary's)."""
-    report("droppers", 0.0)
-    settings = dataclasses.replace(LINE_SETTINGS, n_segments=a.dropper_segments)
-    workers = max(1, min(workers, indices.size))
-    mb = simulate_line(
-        cat,
-        droppers=indices,
-        settings=settings,
-        line=a.line,
-        workers=workers,
-        progress=lambda f: report("droppers", f),
-    )
-    report("droppers", 1.0)
-    return mb
-
-
-@dataclass
-class FatigueTable:
-    rows: list[dict[str, Any]]
-    cycles: list[tuple[FloatArray, FloatArray, FloatArray]]
-    critical_end: list[str]
-
-
-def _end_assessments(
-    a: Assessment, cat: CatenaryResult, mb: DropperResult, j: int, forces: dict[str, FloatArray]
-) -> dict[str, FatigueAssessment]:
-    """Fatigue at both end fittings of dropper j of the batch, on its whole-passage history:
-    the multibody model in its window, the FEM spring (taut) outside (:func:`spliced_history`)."""
-    fat = a.fatigue
-    out = {}
-    for end in ("top", "bottom"):
-        moment = spliced_history(mb, cat, j, f"{end}_moment") if fat.use_moments else None
-        out[end] = assess_history(
-            forces[end],
-            moment,
-            curve=fat.curve,
-            section=fat.section,
-            mean_stress=fat.mean_stress,
-            residue="repeat",
-            safety_factor_load=fat.safety_factor_load,
-            safety_factor_life=fat.safety_factor_life,
-            traffic=a.traffic,
-        )
-    return out
-
-
-def stage_fatigue(
-    a: Assessment, cat: CatenaryResult, indices: npt.NDArray[np.int64], mb: DropperResult, report: Report
-) -> FatigueTable:
-    """Damage and life of every dropper of the batch, at its more damaged end fitting."""
-    report("fatigue", 0.0)
-    n_per_span = len(a.line.dropper_positions_m)
-    dt = cat.time_step_s
-    table = FatigueTable([], [], [])
-    for j, idx in enumerate(indices):
-        histories = {end: spliced_history(mb, cat, j, f"{end}_force") for end in ("top", "bottom")}
-        ends = _end_assessments(a, cat, mb, j, histories)
-        end = max(ends, key=lambda e: ends[e].damage_per_passage)
-        res = ends[end]
-        fem = cat.dropper_force_n[idx]
-        forces = np.concatenate([histories["top"], histories["bottom"]])
-        span = int(cat.dropper_span[idx])
-        table.rows.append(
-            {
-                "id": dropper_id(span, int(idx) % n_per_span + 1),
-                "span": span,
-                "position_m": float(cat.dropper_x_m[idx]),
-                "length_m": float(cat.dropper_length_m[idx]),
-                "static_force_n": float(cat.dropper_static_force_n[idx]),
-                "min_force_n": float(forces.min()),
-                "max_force_n": float(forces.max()),
-                "fem_min_force_n": float(fem.min()),
-                "fem_max_force_n": float(fem.max()),
-                "slack_time_s": float(np.count_nonzero(fem <= 0.0) * dt),
-                "damage_per_passage": float(res.damage_per_passage),
-                "life_passages": finite_or_none(res.passages_to_failure),
-                "life_years": None if res.years_to_failure is None else finite_or_none(res.years_to_failure),
+def _rows(r: AssessmentResult) -> list[dict[str, Any]]:
+    a, lv = r.assessment, r.lives
+    n_year = a.passages_per_year
+    total = float(n_year.sum())
+    names = [t.name for t in a.traffic]
+    members = [m for row in r.members for m in row]
+    max_force = np.max([m.max_force_n for m in members], axis=0)
+    min_force = np.min([m.min_force_n for m in members], axis=0)
+    fem_max = np.max([m.fem_max_force_n for m in members], axis=0)
+    fem_min = np.min([m.fem_min_force_n for m in members], axis=0)
+    slack = np.mean([m.slack_time_s for m in members], axis=0)
+    rows = []
+    for j, did in enumerate(r.ids):
+        life = lv.life_years[j]
+        row: dict[str, Any] = {
+            "id": did,
+            "span": int(r.span[j]),
+            "position_m": float(r.position_m[j]),
+            "edge": r.edge[j] or None,
+            "length_m": float(r.length_m[j]),
+            "static_force_n": float(r.static_force_n[j]),
+            "critical_end": ENDS[int(lv.critical_end[j])],
+            "damage_per_year": float(lv.damage_per_year[j]),
+            "damage_per_year_se": float(lv.damage_per_year_se[j]),
+            "damage_per_passage": float(lv.damage_per_year[j]) / total,
+            "damage_per_passage_se": float(lv.damage_per_year_se[j]) / total,
+            "damage_per_passage_by_type": {n: float(lv.damage_per_passage[t, j]) for t, n in enumerate(names)},
+            "life_years": finite_or_none(life),
+            "life_years_ci95": [finite_or_none(lv.life_years_ci95[j, 0]), finite_or_none(lv.life_years_ci95[j, 1])],
+            "life_years_p10": finite_or_none(lv.life_years_p10[j]),
+            "life_years_p90": finite_or_none(lv.life_years_p90[j]),
+            "life_passages": finite_or_none(life * total),
+            "prob_top5": float(lv.prob_top[j]),
+            "min_force_n": float(min_force[j]),
+            "max_force_n": float(max_force[j]),
+            "fem_min_force_n": float(fem_min[j]),
+            "fem_max_force_n": float(fem_max[j]),
+            "slack_time_s": float(slack[j]),
+            "remaining": None,
+        }
+        if r.remaining is not None:
+            rem = r.remaining
+            row["remaining"] = {
+                "consumed_damage": float(rem.consumed_damage[j]),
+                "remaining_life_years": finite_or_none(rem.remaining_years[j]),
+                "due_year": None if rem.due_year is None else finite_or_none(rem.due_year[j]),
             }
-        )
-        table.cycles.append((res.cycles.ranges, res.cycles.means, res.cycles.counts))
-        table.critical_end.append(end)
-        report("fatigue", (j + 1) / max(1, indices.size))
-    report("fatigue", 1.0)
-    return table
+        rows.append(row)
+    return rows
 
 
-def contact_statistics(a: Assessment, cat: CatenaryResult) -> list[dict[str, Any]]:
-    """EN 50318-style statistics of every pantograph over the analysis spans."""
-    span_m = a.line.span_length_m
-    section = ((a.analysis_spans[0] - 1) * span_m, a.analysis_spans[1] * span_m)
-    out = []
-    for p in range(cat.contact_force_n.shape[0]):
-        st = evaluate(cat, section, pantograph=p)
-        out.append({"pantograph": p, "section_m": list(section), **st.as_dict()})
-    return out
+CRITICAL_FIELDS = (
+    "id",
+    "span",
+    "position_m",
+    "edge",
+    "damage_per_year",
+    "damage_per_year_se",
+    "damage_per_passage",
+    "damage_per_passage_se",
+    "life_years",
+    "life_years_ci95",
+    "life_years_p10",
+    "life_years_p90",
+    "life_passages",
+    "prob_top5",
+    "remaining",
+)
 
 
-def run_assessment(a: Assessment, report: Report, dropper_workers: int = 1) -> Outcome:
-    cat = stage_catenary(a, report)
-    indices = selected_droppers(a, cat)
-    mb = stage_droppers(a, cat, indices, report, dropper_workers)
-    table = stage_fatigue(a, cat, indices, mb, report)
-    rows = table.rows
-    contact = contact_statistics(a, cat)
-    order = sorted(range(len(rows)), key=lambda i: -rows[i]["damage_per_passage"])
-    critical = [
-        {k: rows[i][k] for k in ("id", "span", "position_m", "damage_per_passage", "life_passages", "life_years")}
-        for i in order[:5]
-    ]
+def outcome(r: AssessmentResult) -> Outcome:
+    """The job's stored result: summary, dropper table and arrays."""
+    a = r.assessment
+    rows = _rows(r)
+    critical = [{k: rows[j][k] for k in CRITICAL_FIELDS} for j in r.critical[:5]]
+    replace_first = None
+    if r.remaining is not None:
+        eligible = [j for j in range(len(rows)) if a.include_edges_in_critical or not r.edge[j]]
+        order = sorted(eligible, key=lambda j: float(r.remaining.remaining_years[j]))  # type: ignore[union-attr]
+        replace_first = [{k: rows[j][k] for k in CRITICAL_FIELDS} for j in order[:5]]
+    run_in, run_out = edge_spans(a)
     curve = a.fatigue.curve
     summary = {
         "critical_droppers": critical,
-        "contact_force": contact,
-        "warnings": _warnings(a, cat, indices, rows, contact),
+        "replace_first": replace_first,
+        "contact_force": r.contact_statistics(),
+        "ensemble": {
+            "members": a.ensemble.members,
+            "seed": a.ensemble.seed,
+            "ambient_sideways_mm": 1e3 * a.ensemble.ambient_sideways_m,
+            "train_types": [
+                {
+                    "name": t.name,
+                    "trains_per_day": t.trains_per_day,
+                    "timetable_speed_kmh": 3.6 * t.train.speed_m_s,
+                    "speed_sigma_kmh": 3.6 * t.speed_scatter_m_s,
+                    "static_force_sigma_pct": 100.0 * t.static_force_sigma,
+                    "member_speeds_kmh": [round(3.6 * m.speed_m_s, 4) for m in r.members[i]],
+                    "member_static_forces_n": [[round(float(f), 4) for f in m.static_force_n] for m in r.members[i]],
+                }
+                for i, t in enumerate(a.traffic)
+            ],
+        },
+        "edges": {"run_in_spans": run_in, "run_out_spans": run_out},
+        "warnings": _warnings(a, r, rows),
         "curve": {
             "name": curve.name,
             "illustrative": curve.illustrative,
@@ -193,56 +165,52 @@ def run_assessment(a: Assessment, report: Report, dropper_workers: int = 1) -> O
         },
         "n_droppers": len(rows),
     }
-    offsets = np.cumsum([0] + [c[0].size for c in table.cycles]).astype(np.int64)
-    arrays: dict[str, npt.NDArray[Any]] = {
-        "time_s": cat.time_s,
-        "pantograph_position_m": cat.pantograph_position_m,
-        "contact_force_n": cat.contact_force_n.astype(np.float32),
-        "support_x_m": cat.support_x_m,
-        "support_uplift_m": cat.support_uplift_m.astype(np.float32),
-        "dropper_index": indices,
-        "fem_force_n": cat.dropper_force_n[indices].astype(np.float32),
-        "mb_time_s": mb.time_s,
-        "mb_samples": mb.n_samples,
-        "mb_top_force_n": mb.top_force_n.astype(np.float32),
-        "mb_bottom_force_n": mb.bottom_force_n.astype(np.float32),
-        "mb_top_moment_nm": mb.top_moment_nm.astype(np.float32),
-        "mb_bottom_moment_nm": mb.bottom_moment_nm.astype(np.float32),
-        "lateral_time_s": mb.lateral_time_s,
-        "lateral_m": mb.lateral_m.astype(np.float32),
-        "node_arc_m": mb.node_arc_m,
-        "cycle_ranges": np.concatenate([c[0] for c in table.cycles]) if table.cycles else np.zeros(0),
-        "cycle_means": np.concatenate([c[1] for c in table.cycles]) if table.cycles else np.zeros(0),
-        "cycle_counts": np.concatenate([c[2] for c in table.cycles]) if table.cycles else np.zeros(0),
-        "cycle_offsets": offsets,
-        "critical_end": np.asarray(table.critical_end, dtype="U6"),
-    }
+    arrays: dict[str, npt.NDArray[Any]] = dict(r.members[0][0].histories or {})
+    arrays["member_damage"] = r.member_damage()
+    arrays["member_speed_m_s"] = np.array([[m.speed_m_s for m in row] for row in r.members])
+    arrays["member_life_years"] = r.lives.member_life_years
     return Outcome(arrays=arrays, table=rows, summary=summary)
 
 
-def _warnings(
-    a: Assessment,
-    cat: CatenaryResult,
-    indices: npt.NDArray[np.int64],
-    table: list[dict[str, Any]],
-    contact: list[dict[str, Any]],
-) -> list[str]:
+def _warnings(a: Assessment, r: AssessmentResult, rows: list[dict[str, Any]]) -> list[str]:
     out = []
-    slack = [row for row in table if row["slack_time_s"] > 0]
+    k = a.ensemble.members
+    slack = [row for row in rows if row["slack_time_s"] > 0]
     if slack:
-        longest = max(slack, key=lambda r: r["slack_time_s"])
         out.append(
-            f"{len(slack)} of {len(table)} droppers go slack in the passage (longest: {longest['id']}, "
-            f"{longest['slack_time_s']:.3f} s); their loads on re-tightening come from the multibody model, "
-            "and a single passage's damage of such a dropper depends on the phase of its sideways swing when "
-            "it snaps tight (a 1 % change of the dropper's bending stiffness moves some by 30-50 %): read "
-            "per-dropper values as one draw of that spread (docs/dropper.md, Convergence)"
+            f"{len(slack)} of {len(rows)} droppers go slack; their loads on re-tightening come from the multibody "
+            f"model and scatter from passage to passage with the phase of the sideways swing: every figure is the "
+            f"mean over {k} simulated passages per train type (life_years_p10/p90: the spread of single passages; "
+            "damage_per_year_se and life_years_ci95: the confidence of the mean)"
         )
-    for c in contact:
+    precise = [row for row in rows[:] if row["damage_per_year"] > 0]
+    if precise:
+        worst = max(precise, key=lambda row: row["damage_per_year_se"] / row["damage_per_year"])
+        rel = worst["damage_per_year_se"] / worst["damage_per_year"]
+        if rel > 0.1:
+            out.append(
+                f"the expected damage of {worst['id']} has a standard error of {100 * rel:.0f} %: more members "
+                "(options.ensemble.members) narrow it as 1 / sqrt(K)"
+            )
+    run_in, run_out = edge_spans(a)
+    if a.line.n_spans < STEADY_SPANS and (a.run_in_spans is None or a.run_out_spans is None):
+        out.append(
+            f"the line has {a.line.n_spans} spans: its loads do not reach the steady state of a long line (they "
+            f"build up over about {RUN_IN_SPANS} spans at 300 km/h, and the last {RUN_OUT_SPANS} see the model's "
+            f"end: docs/lives.md); only spans {run_in + 1}-{a.line.n_spans - run_out} are ranked. Model at least "
+            f"{RUN_IN_SPANS} spans before and {RUN_OUT_SPANS} after the droppers to be assessed"
+        )
+    edges = sorted({row["edge"] for row in rows if row["edge"]})
+    if edges and not a.include_edges_in_critical:
+        out.append(
+            "droppers in the run-in and run-out spans (edge in the table) see the model's start or end rather than "
+            "the line and are left out of the critical list (options.include_edges_in_critical)"
+        )
+    for c in r.contact_statistics():
         if c["contact_loss_pct"] > 0:
             out.append(
-                f"pantograph {c['pantograph']}: contact loss {c['contact_loss_pct']:.2f} % of the time in the "
-                "analysis section"
+                f"{c['train_type']}, pantograph {c['pantograph']}: contact loss {c['contact_loss_pct']:.2f} % of the "
+                "time in the analysis section (mean over the members)"
             )
     if a.fatigue.use_moments and a.dropper_segments < 120:
         out.append(
@@ -251,8 +219,6 @@ def _warnings(
             "73 % from 30 to 60 segments and 27 % from 60 to 120), so bending damage is underestimated; "
             "options.dropper_segments = 120 gets within about 10 %"
         )
-    if cat.static_presag_error_m > 1e-3:
-        out.append(f"static contact wire {1000 * cat.static_presag_error_m:.1f} mm off the requested pre-sag")
     if a.fatigue.curve.illustrative:
         out.append(
             f"S-N curve {a.fatigue.curve.name!r} is illustrative (no public dropper S-N curve exists): lives are "
@@ -264,12 +230,12 @@ def _warnings(
 # --- the job ----------------------------------------------------------------------------------
 
 
-def save(outcome: Outcome, folder: Path) -> None:
+def save(result: Outcome, folder: Path) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     tmp = folder / "arrays.tmp.npz"
-    np.savez(tmp, **outcome.arrays)  # type: ignore[arg-type]
+    np.savez(tmp, **result.arrays)  # type: ignore[arg-type]
     tmp.replace(folder / ARRAYS)
-    (folder / TABLE).write_text(json.dumps(outcome.table))
+    (folder / TABLE).write_text(json.dumps(result.table))
 
 
 def load_arrays(folder: Path) -> dict[str, npt.NDArray[Any]]:
@@ -283,11 +249,20 @@ def load_table(folder: Path) -> list[dict[str, Any]]:
 
 
 def run_assessment_job(store: Any, record: Any, progress: Any) -> dict[str, Any]:
-    """Worker entry for kind 'assessment': run, store the arrays, return the summary."""
+    """Worker entry for kind 'assessment': the members on the job's executor (a local pool, or
+    Dask with DROPPERLIFE_DASK_SCHEDULER), then the statistics; stores the arrays, returns the
+    summary."""
     from .settings import get_settings
+    from .studies import make_executor
 
+    settings = get_settings()
     req = AssessmentRequest.model_validate_json(record.request_json)
-    assessment = assessment_from_request(req)
-    outcome = run_assessment(assessment, progress.report, get_settings().dropper_processes)
-    save(outcome, store.result_dir(record.id))
-    return outcome.summary
+    a = assessment_from_request(req)
+    executor = make_executor(settings.dask_scheduler, settings.member_processes)
+    try:
+        result = assess(a, executor=executor, report=progress.report)
+    finally:
+        executor.close()
+    out = outcome(result)
+    save(out, store.result_dir(record.id))
+    return out.summary

@@ -48,7 +48,7 @@ def dropper_force(arr: dict[str, npt.NDArray[Any]], table: list[dict[str, Any]],
     ax.axvspan(t[0], t[-1], color="0.93", zorder=0, label="multibody window (FEM outside)")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("dropper force [N]")
-    ax.set_title(f"Dropper {table[j]['id']} at x = {table[j]['position_m']:.2f} m")
+    ax.set_title(f"Dropper {table[j]['id']} at x = {table[j]['position_m']:.2f} m: one simulated passage (member 0)")
     ax.legend(loc="upper right", fontsize=8)
     return _png(fig)
 
@@ -65,24 +65,47 @@ def dropper_sideways(arr: dict[str, npt.NDArray[Any]], table: list[dict[str, Any
     fig.colorbar(mesh, ax=ax, label="sideways displacement [mm]")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("position along the dropper from the top [m]")
-    ax.set_title(f"Sideways vibration of dropper {table[j]['id']}")
+    ax.set_title(f"Sideways vibration of dropper {table[j]['id']}: one simulated passage (member 0)")
     return _png(fig)
 
 
+def _years(values: list[float | None]) -> npt.NDArray[np.float64]:
+    return np.array([np.inf if v is None else v for v in values], dtype=float)
+
+
 def life(table: list[dict[str, Any]]) -> bytes:
-    fig, ax = plt.subplots(figsize=(10, 3.6))
+    """Expected life along the line, with the members' P10-P90 band and the 95 % interval of the
+    expected life; run-in and run-out droppers shaded."""
+    fig, ax = plt.subplots(figsize=(10, 4.0))
     x = np.array([r["position_m"] for r in table])
-    years = np.array([np.inf if r["life_years"] is None else r["life_years"] for r in table])
+    years = _years([r["life_years"] for r in table])
+    p10 = _years([r["life_years_p10"] for r in table])
+    p90 = _years([r["life_years_p90"] for r in table])
+    lo = _years([r["life_years_ci95"][0] for r in table])
+    hi = _years([r["life_years_ci95"][1] for r in table])
     finite = np.isfinite(years)
-    ax.semilogy(x[finite], years[finite], "o", ms=4)
+    cap = float(np.nanmax(np.where(np.isfinite(p90), p90, np.nan))) * 2 if np.isfinite(p90).any() else 1.0
+    order = np.argsort(x)
+    xs = x[order]
+    band_lo, band_hi = np.minimum(p10[order], cap), np.minimum(p90[order], cap)
+    ax.fill_between(xs, band_lo, band_hi, color="C0", alpha=0.18, lw=0, step="mid", label="P10-P90 of single passages")
+    err_lo = years[finite] - lo[finite]
+    err_hi = np.minimum(hi[finite], cap) - years[finite]
+    ax.errorbar(x[finite], years[finite], yerr=[err_lo, err_hi], fmt="o", ms=3.5, lw=0.8, capsize=1.5,
+                color="C0", label="expected life, 95 % interval of the mean")  # fmt: skip
     if (~finite).any():
-        top = years[finite].max() * 3 if finite.any() else 1.0
-        ax.plot(x[~finite], np.full((~finite).sum(), top), "^", ms=5, color="0.5", label="no damage")
-        ax.legend(fontsize=8)
+        ax.plot(x[~finite], np.full((~finite).sum(), cap), "^", ms=5, color="0.5", label="no damage")
+    edges = [r for r in table if r.get("edge")]
+    for r in edges:
+        ax.axvspan(r["position_m"] - 1.0, r["position_m"] + 1.0, color="0.88", zorder=0, lw=0)
+    if edges:
+        ax.plot([], [], "s", color="0.88", ms=8, label="run-in / run-out span (the model's start or end)")
+    ax.set_yscale("log")
     ax.set_xlabel("position along the line [m]")
     ax.set_ylabel("fatigue life [years]")
-    ax.set_title("Dropper fatigue life along the line")
+    ax.set_title("Dropper fatigue life along the line (ensemble of passages)")
     ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7.5, loc="lower right")
     return _png(fig)
 
 

@@ -86,17 +86,47 @@ class PantographSpec(Strict):
 
 
 class TrainSpec(Strict):
-    speed_kmh: float = Field(gt=0, le=500, description="Train speed [km/h]")
+    speed_kmh: float = Field(gt=0, le=500, description="Timetable speed [km/h]")
     pantographs: list[PantographSpec] = Field(
         default_factory=lambda: [PantographSpec()],
         min_length=1,
         max_length=8,
         description="Raised pantographs",
     )
+    speed_sigma_kmh: float | None = Field(
+        None,
+        ge=0,
+        le=50,
+        description="Standard deviation of the actual speed around the timetable speed [km/h]; default 2 km/h "
+        "(at most 10 % of the speed): an assumption, no published distribution was found",
+    )
+    static_force_sigma_pct: float = Field(
+        0.0, ge=0, le=30, description="Standard deviation of each pantograph's static force [% of its value]"
+    )
+
+
+class TrainTypeSpec(Strict):
+    name: str = Field(min_length=1, max_length=60, description="Label of the train type in the results (unique)")
+    train: TrainSpec
+    trains_per_day: float = Field(gt=0, description="Trains of this type per day on the track [1/day]")
+
+
+class TrainTrafficSpec(Strict):
+    """How often one train passes."""
+
+    trains_per_day: float = Field(gt=0, description="Trains per day on the track [1/day]")
+    days_per_year: float = Field(365.0, gt=0, le=366, description="Days of operation per year")
 
 
 class TrafficSpec(Strict):
-    trains_per_day: float = Field(gt=0, description="Trains per day on the track [1/day]")
+    """Either ``trains_per_day`` (the one train given as ``train``) or a mix of train ``types``."""
+
+    trains_per_day: float | None = Field(
+        None, gt=0, description="Trains per day on the track [1/day] (with the request's `train`)"
+    )
+    types: list[TrainTypeSpec] | None = Field(
+        None, min_length=1, max_length=8, description="A traffic mix: train types with their trains per day"
+    )
     days_per_year: float = Field(365.0, gt=0, le=366, description="Days of operation per year")
 
 
@@ -150,8 +180,28 @@ class DropperSelection(Strict):
     ids: list[str] | None = Field(None, max_length=5000, description="Dropper ids such as '5-3'")
 
 
+class EnsembleSpec(Strict):
+    members: int = Field(32, ge=2, le=256, description="Passages simulated per train type (K); docs/lives.md")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="Seed of the members' random draws")
+    ambient_sideways_mm: float = Field(
+        1.0,
+        ge=0,
+        le=20,
+        description="RMS of each dropper's ambient sideways motion in its first mode before the train [mm] "
+        "(an assumption: docs/lives.md)",
+    )
+
+
 class OptionsSpec(Strict):
     droppers: Literal["all"] | DropperSelection = Field("all", description="Which droppers to assess")
+    ensemble: EnsembleSpec = Field(default_factory=EnsembleSpec, description="Ensemble of passages")
+    run_in_spans: int | None = Field(
+        None, ge=0, description="First spans whose droppers see the model's start (default: docs/lives.md rule)"
+    )
+    run_out_spans: int | None = Field(None, ge=0, description="Last spans whose droppers see the model's end")
+    include_edges_in_critical: bool = Field(
+        False, description="Rank run-in and run-out droppers among the critical ones too"
+    )
     time_step_s: float = Field(1.0e-3, ge=1e-4, le=5e-3, description="Catenary time step [s]")
     element_length_m: float = Field(0.5, ge=0.05, le=5.0, description="Catenary element length [m]")
     dropper_segments: int = Field(30, ge=4, le=120, description="Rigid segments per multibody dropper")
@@ -160,7 +210,44 @@ class OptionsSpec(Strict):
     )
 
 
+class InServiceSpec(Strict):
+    years: float = Field(0.0, ge=0, le=200, description="Years the droppers have served under this traffic")
+    consumed_damage: dict[str, Annotated[float, Field(ge=0)]] | None = Field(
+        None, description="Miner damage already consumed by some droppers (id -> damage), e.g. from records"
+    )
+    reference_year: float | None = Field(
+        None, ge=1800, le=2300, description="The calendar year now, to date when each dropper is due"
+    )
+
+
 EXAMPLE_ASSESSMENT: dict[str, Any] = {
+    "line": {"preset": "en50318-2002"},
+    "traffic": {
+        "types": [
+            {
+                "name": "single unit",
+                "train": {"speed_kmh": 300, "pantographs": [{"model": "en50318-2002", "position_m": 0}]},
+                "trains_per_day": 80,
+            },
+            {
+                "name": "double unit",
+                "train": {
+                    "speed_kmh": 280,
+                    "pantographs": [
+                        {"model": "en50318-2002", "position_m": 0},
+                        {"model": "en50318-2002", "position_m": 200},
+                    ],
+                },
+                "trains_per_day": 40,
+            },
+        ],
+        "days_per_year": 365,
+    },
+    "fatigue": {"curve": "illustrative-dropper-load-k5", "mean_stress": {"method": "none"}},
+    "options": {"droppers": "all", "time_step_s": 0.001, "ensemble": {"members": 32, "seed": 1}},
+}
+
+EXAMPLE_ONE_TRAIN: dict[str, Any] = {
     "line": {"preset": "en50318-2002"},
     "train": {"speed_kmh": 300, "pantographs": [{"model": "en50318-2002", "position_m": 0}]},
     "traffic": {"trains_per_day": 120, "days_per_year": 365},
@@ -170,36 +257,65 @@ EXAMPLE_ASSESSMENT: dict[str, Any] = {
 
 
 class AssessmentRequest(Strict):
-    """A dropper-fatigue assessment of one line under one train."""
+    """A dropper-fatigue assessment of one line under its traffic: one train (``train`` with
+    ``traffic.trains_per_day``) or a mix of train types (``traffic.types``)."""
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [EXAMPLE_ASSESSMENT]})
 
     line: LineSpec = Field(default_factory=LineSpec)
-    train: TrainSpec
+    train: TrainSpec | None = Field(None, description="The one train (with traffic.trains_per_day)")
     traffic: TrafficSpec
     fatigue: FatigueSpec = Field(default_factory=FatigueSpec)
     options: OptionsSpec = Field(default_factory=OptionsSpec)
+    in_service: InServiceSpec | None = Field(None, description="For the remaining life")
 
 
 # --- responses ------------------------------------------------------------------------------
 
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
-Stage = Literal["catenary", "droppers", "fatigue"]
+Stage = Literal["members", "catenary", "droppers", "fatigue"]
 
 
-class CriticalDropper(BaseModel):
-    id: str
+class DropperLife(BaseModel):
+    """A dropper's expected damage and life over the ensemble, with their confidence."""
+
+    id: str = Field(description="'span-k': dropper k (1-based) of span `span`")
     span: int
-    position_m: float
-    damage_per_passage: float
-    life_passages: float | None = Field(description="Passages to failure; null = no damage")
-    life_years: float | None
+    position_m: float = Field(description="Position along the line from its first support [m]")
+    edge: Literal["run-in", "run-out"] | None = Field(
+        description="In a run-in or run-out span (its loads show the model's start or end, not the line)"
+    )
+    damage_per_year: float = Field(description="Expected damage per year: the traffic-weighted mean over the members")
+    damage_per_year_se: float = Field(description="Standard error of the expected damage per year")
+    damage_per_passage: float = Field(
+        description="Expected damage per train passage (per year / passages a year; one type: its mean)"
+    )
+    damage_per_passage_se: float
+    life_years: float | None = Field(description="Life from the expected damage [years]; null = no damage")
+    life_years_ci95: tuple[float | None, float | None] = Field(
+        description="Life at the expected damage plus and minus 1.96 standard errors [years]"
+    )
+    life_years_p10: float | None = Field(description="10th percentile of the members' lives [years]")
+    life_years_p90: float | None = Field(description="90th percentile of the members' lives [years]")
+    life_passages: float | None = Field(description="Train passages to failure at the expected damage")
+    prob_top5: float = Field(description="Probability of being among the five most critical (bootstrap of members)")
+
+
+class RemainingLifeOut(BaseModel):
+    consumed_damage: float = Field(description="Miner damage consumed so far")
+    remaining_life_years: float | None = Field(description="Years until D = 1 / safety_factor_life; null = never")
+    due_year: float | None = Field(description="Calendar year it is due (with in_service.reference_year)")
+
+
+class CriticalDropper(DropperLife):
+    remaining: RemainingLifeOut | None = None
 
 
 class ContactStatisticsOut(BaseModel):
+    train_type: str
     pantograph: int
     section_m: tuple[float, float]
-    mean_n: float
+    mean_n: float = Field(description="Mean over the members of each statistic (EN 50318, 20 Hz filter)")
     std_n: float
     stat_max_n: float
     stat_min_n: float
@@ -207,11 +323,28 @@ class ContactStatisticsOut(BaseModel):
     min_n: float
     uplift_max_mm: float
     contact_loss_pct: float
+    std_over_members: dict[str, float] = Field(description="Standard deviation of each statistic over the members")
+
+
+class EnsembleOut(BaseModel):
+    members: int = Field(description="Passages simulated per train type")
+    seed: int
+    ambient_sideways_mm: float
+    train_types: list[dict[str, Any]] = Field(
+        description="Per type: trains a day, timetable speed, the members' speeds and static forces"
+    )
 
 
 class AssessmentSummary(BaseModel):
-    critical_droppers: list[CriticalDropper]
+    critical_droppers: list[CriticalDropper] = Field(
+        description="The five with the largest expected damage per year (run-in/out spans left out by default)"
+    )
+    replace_first: list[CriticalDropper] | None = Field(
+        None, description="With in_service: the five due first, with their dates"
+    )
     contact_force: list[ContactStatisticsOut]
+    ensemble: EnsembleOut
+    edges: dict[str, int] = Field(description="Run-in and run-out spans used")
     warnings: list[str]
     curve: dict[str, Any]
     n_droppers: int
@@ -231,26 +364,28 @@ class AssessmentStatus(BaseModel):
     links: dict[str, str] = Field(default_factory=dict)
 
 
-class DropperRow(BaseModel):
-    id: str
-    span: int
-    position_m: float = Field(description="Position along the line [m]")
+class DropperRow(DropperLife):
     length_m: float
     static_force_n: float
-    min_force_n: float = Field(description="Multibody model, either end")
-    max_force_n: float
+    critical_end: Literal["top", "bottom"] = Field(description="End fitting with the larger expected damage")
+    damage_per_passage_by_type: dict[str, float] = Field(description="Expected damage per passage of each type")
+    min_force_n: float = Field(description="Multibody model, either end, lowest over the members")
+    max_force_n: float = Field(description="Multibody model, either end, highest over the members")
     fem_min_force_n: float
     fem_max_force_n: float
-    slack_time_s: float = Field(description="Time the FEM dropper spends slack in the passage")
-    damage_per_passage: float
-    life_passages: float | None
-    life_years: float | None
+    slack_time_s: float = Field(description="Mean time the FEM dropper spends slack in a passage")
+    remaining: RemainingLifeOut | None = None
 
 
 class DropperDetail(BaseModel):
     id: str
     span: int
     position_m: float
+    life: DropperRow = Field(description="The ensemble's figures of this dropper (as in the table)")
+    member_damage_per_passage: dict[str, list[float]] = Field(
+        description="Each member's damage per passage at the critical end, per train type"
+    )
+    passage: str = Field(description="Which member the histories below are (one passage, not the expectation)")
     time_s: list[float]
     top_force_n: list[float]
     bottom_force_n: list[float]
@@ -259,7 +394,7 @@ class DropperDetail(BaseModel):
     fem_time_s: list[float]
     fem_force_n: list[float]
     cycles: dict[str, list[float]] = Field(description="Rainflow cycles of the critical end: ranges, means, counts")
-    damage_per_passage: float
+    damage_per_passage: float = Field(description="This passage's damage at its critical end")
     critical_end: str
 
 
@@ -280,7 +415,7 @@ class FatigueRequest(Strict):
     cycles: CyclesSpec | None = None
     residue: Literal["repeat", "half", "drop"] = Field("repeat", description="Residue of the rainflow count")
     fatigue: FatigueSpec = Field(default_factory=FatigueSpec)
-    traffic: TrafficSpec | None = None
+    traffic: TrainTrafficSpec | None = None
     passages_per_train: int = Field(1, ge=1, le=16, description="Histories like this one per train")
 
 
@@ -341,7 +476,7 @@ class StudyRequest(Strict):
         min_length=1, max_length=16, description="Train speeds to study [km/h]"
     )
     variants: list[StudyVariant] | None = Field(None, max_length=8, description="Line variants besides the base")
-    traffic: TrafficSpec
+    traffic: TrainTrafficSpec
     fatigue: FatigueSpec = Field(default_factory=FatigueSpec)
     options: OptionsSpec = Field(default_factory=OptionsSpec)
 

@@ -33,7 +33,14 @@ class Settings(BaseSettings):
     port: int = Field(8000, ge=1, le=65535)
     workers: int = Field(default_factory=lambda: _usable_cpus(), ge=1, le=64)
     """Worker processes that run jobs."""
-    dropper_processes: int = Field(2, ge=1, le=64, description="Processes of a job's multibody-dropper stage")
+    member_processes: int = Field(
+        default_factory=lambda: _usable_cpus(),
+        ge=1,
+        le=64,
+        description="Processes a job runs its ensemble members on (without DROPPERLIFE_DASK_SCHEDULER)",
+    )
+    max_members: int = Field(64, ge=2, le=256, description="Largest ensemble (members per train type)")
+    max_member_runs: int = Field(512, ge=2, description="Largest number of simulated passages of one job")
     max_queue: int = Field(100, ge=1, description="Queued jobs beyond which submissions get 429")
     max_request_bytes: int = Field(16 * 1024 * 1024, ge=1024, description="Largest request body")
     job_timeout_s: float = Field(3600.0, gt=0, description="A job running longer fails")

@@ -1,19 +1,18 @@
 """Speed studies: every dropper's life as a function of speed (and of line variants).
 
-A study is one job whose cases (line variant x speed) are independent assessments. Each case is
-cut into tasks along the pipeline: one catenary run, then dropper batches (multibody + fatigue)
-on its result. The tasks run on an :class:`Executor`: the embedded default is a local process
-pool; with ``DROPPERLIFE_DASK_SCHEDULER`` set they fan out over a Dask distributed cluster
-(futures, with the catenary result shipped once to the workers of its batches) and the results
-come back into the job store. Both give the same numbers: every stage is deterministic.
+A study is one job whose cases (line variant x speed) are independent assessments, each an
+ensemble of passages (options.ensemble) like an assessment's. Every member of every case is one
+task (catenary, droppers, fatigue: :func:`models.assessment.run_member`) on an
+:class:`Executor`: the embedded default is a local process pool; with
+``DROPPERLIFE_DASK_SCHEDULER`` set they fan out over a Dask distributed cluster and the results
+come back into the job store. Both give the same numbers: every member is deterministic.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -23,10 +22,9 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from models.dynamics import CatenaryResult
+from models.assessment import AssessmentResult, run_member, summarise
 
 from .convert import assessment_from_request
-from .pipeline import contact_statistics, selected_droppers, stage_catenary, stage_droppers, stage_fatigue
 from .schemas import AssessmentRequest, StudyRequest
 
 
@@ -52,26 +50,6 @@ def case_requests(req: StudyRequest) -> list[tuple[str, float, AssessmentRequest
     return cases
 
 
-# --- tasks (module level: they are pickled to worker processes or Dask workers) --------------
-
-
-def task_catenary(req_json: str) -> CatenaryResult:
-    a = assessment_from_request(AssessmentRequest.model_validate_json(req_json))
-    return stage_catenary(a, _quiet)
-
-
-def task_droppers(req_json: str, cat: CatenaryResult, batch: Sequence[int]) -> list[dict[str, Any]]:
-    a = assessment_from_request(AssessmentRequest.model_validate_json(req_json))
-    idx = np.asarray(batch, dtype=np.int64)
-    mb = stage_droppers(a, cat, idx, _quiet)
-    return stage_fatigue(a, cat, idx, mb, _quiet).rows
-
-
-def task_contact(req_json: str, cat: CatenaryResult) -> list[dict[str, Any]]:
-    a = assessment_from_request(AssessmentRequest.model_validate_json(req_json))
-    return contact_statistics(a, cat)
-
-
 # --- executors ---------------------------------------------------------------------------------
 
 
@@ -85,7 +63,11 @@ class LocalExecutor:
     """The embedded default: a local pool of processes (``workers`` of them)."""
 
     def __init__(self, workers: int) -> None:
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+        from models.assessment import limit_blas_threads
+
+        self.pool = ProcessPoolExecutor(
+            max_workers=workers, mp_context=get_context("spawn"), initializer=limit_blas_threads
+        )
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
         resolved = [a.result() if isinstance(a, Future) else a for a in args]
@@ -128,86 +110,70 @@ class StudyOutcome:
     cases: list[dict[str, Any]]
     dropper_ids: list[str]
     positions_m: list[float]
-    life_years: npt.NDArray[np.float64]
-    """(n_cases, n_droppers); inf = no damage."""
-
-
-def run_study(
-    req: StudyRequest,
-    executor: Executor,
-    report: Callable[[str, float], None] = _quiet,
-    batch_size: int = 30,
-) -> StudyOutcome:
-    cases = case_requests(req)
-    jsons = [c[2].model_dump_json() for c in cases]
-    report("catenary", 0.0)
-    cats = [executor.submit(task_catenary, j) for j in jsons]
-    # batches need the droppers of the line, which do not depend on the speed: take them from
-    # the assessment (line, options) and the catenary's dropper layout
-    assessments = [assessment_from_request(c[2]) for c in cases]
-    rows_f: list[list[Any]] = []
-    contact_f = []
-    for k, (a, cat_f) in enumerate(zip(assessments, cats, strict=True)):
-        n_per_span = len(a.line.dropper_positions_m)
-        n_all = a.line.n_spans * n_per_span
-        layout = _Layout(n_all, n_per_span)
-        idx = selected_droppers(a, layout)  # type: ignore[arg-type]
-        batches = [idx[i : i + batch_size].tolist() for i in range(0, idx.size, batch_size)]
-        rows_f.append([executor.submit(task_droppers, jsons[k], cat_f, b) for b in batches])
-        contact_f.append(executor.submit(task_contact, jsons[k], cat_f))
-        report("catenary", (k + 1) / len(cases))
-    report("droppers", 0.0)
-    out_cases = []
-    all_rows = []
-    done = 0
-    total = sum(len(r) for r in rows_f)
-    for k, (name, speed, _) in enumerate(cases):
-        rows: list[dict[str, Any]] = []
-        for f in rows_f[k]:
-            rows.extend(executor.result(f))
-            done += 1
-            report("droppers", done / max(1, total))
-        all_rows.append(rows)
-        out_cases.append(
-            {"variant": name, "speed_kmh": speed, "contact_force": executor.result(contact_f[k]), "droppers": rows}
-        )
-    report("fatigue", 1.0)
-    ids = [r["id"] for r in all_rows[0]]
-    life = np.array(
-        [[math.inf if r["life_years"] is None else r["life_years"] for r in rows] for rows in all_rows], dtype=float
-    )
-    return StudyOutcome(out_cases, ids, [r["position_m"] for r in all_rows[0]], life)
-
-
-@dataclass
-class _Layout:
-    """The part of a catenary result that :func:`selected_droppers` reads."""
-
-    n_all: int
-    n_per_span: int
+    results: list[AssessmentResult]
 
     @property
-    def dropper_span(self) -> npt.NDArray[np.int64]:
-        return (np.arange(self.n_all) // self.n_per_span + 1).astype(np.int64)
+    def life_years(self) -> npt.NDArray[np.float64]:
+        """(n_cases, n_droppers) expected lives; inf = no damage."""
+        return np.array([r.lives.life_years for r in self.results])
+
+
+def run_study(req: StudyRequest, executor: Executor, report: Callable[[str, float], None] = _quiet) -> StudyOutcome:
+    """Every case (variant x speed) is an ensemble of passages like an assessment's: its members
+    are independent tasks on the executor, all submitted at once. The members of cases that
+    differ only in speed share their random draws (the type's name and the member number set
+    them), so the differences between speeds are not blurred by independent noise."""
+    cases = case_requests(req)
+    assessments = [assessment_from_request(c[2]) for c in cases]
+    report("members", 0.0)
+    futures = [[executor.submit(run_member, a, 0, k, False) for k in range(a.ensemble.members)] for a in assessments]
+    total = sum(len(f) for f in futures)
+    done = 0
+    results = []
+    out_cases = []
+    for (name, speed, _), a, row in zip(cases, assessments, futures, strict=True):
+        members = []
+        for f in row:
+            members.append(executor.result(f))
+            done += 1
+            report("members", done / total)
+        r = summarise(a, [members])
+        results.append(r)
+        out_cases.append({"variant": name, "speed_kmh": speed, "contact_force": r.contact_statistics()})
+    first = results[0]
+    return StudyOutcome(out_cases, list(first.ids), [float(x) for x in first.position_m], results)
 
 
 def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
-    life = outcome.life_years
-    worst = np.argmin(np.where(np.isfinite(life), life, np.inf), axis=1)
-    return {
-        "cases": [
+    cases = []
+    for c, r in zip(outcome.cases, outcome.results, strict=True):
+        crit = r.critical
+        j = int(crit[0]) if crit.size else int(np.argmax(r.lives.damage_per_year))
+        life = float(r.lives.life_years[j])
+        cases.append(
             {
                 "variant": c["variant"],
                 "speed_kmh": c["speed_kmh"],
-                "critical_dropper": outcome.dropper_ids[int(worst[k])],
-                "min_life_years": None if not math.isfinite(life[k, worst[k]]) else float(life[k, worst[k]]),
+                "critical_dropper": outcome.dropper_ids[j],
+                "min_life_years": None if not math.isfinite(life) else life,
                 "contact_force": c["contact_force"],
             }
-            for k, c in enumerate(outcome.cases)
-        ],
+        )
+
+    def table(values: npt.NDArray[np.float64]) -> list[list[float | None]]:
+        return [[None if not math.isfinite(v) else float(v) for v in row] for row in values]
+
+    return {
+        "cases": cases,
         "dropper_ids": outcome.dropper_ids,
         "positions_m": outcome.positions_m,
-        "life_years": [[None if not math.isfinite(v) else float(v) for v in row] for row in life],
+        "edge": [e or None for e in outcome.results[0].edge],
+        "members": outcome.results[0].assessment.ensemble.members,
+        "life_years": table(outcome.life_years),
+        "life_years_p10": table(np.array([r.lives.life_years_p10 for r in outcome.results])),
+        "life_years_p90": table(np.array([r.lives.life_years_p90 for r in outcome.results])),
+        "damage_per_year": [[float(v) for v in r.lives.damage_per_year] for r in outcome.results],
+        "damage_per_year_se": [[float(v) for v in r.lives.damage_per_year_se] for r in outcome.results],
     }
 
 
@@ -222,15 +188,17 @@ def study_plot(summary: dict[str, Any]) -> bytes:
     fig, ax = plt.subplots(figsize=(9, 4))
     cases = summary["cases"]
     life = np.array([[np.nan if v is None else v for v in row] for row in summary["life_years"]], dtype=float)
+    inside = np.array([e is None for e in summary["edge"]])  # run-in and run-out droppers left out
+    life = life[:, inside] if inside.any() else life
     variants = sorted({c["variant"] for c in cases}, key=[c["variant"] for c in cases].index)
     for variant in variants:
         rows = [k for k, c in enumerate(cases) if c["variant"] == variant]
         speeds = [cases[k]["speed_kmh"] for k in rows]
-        ax.semilogy(speeds, np.nanmin(life[rows], axis=1), "o-", label=f"{variant}: shortest life")
+        ax.semilogy(speeds, np.nanmin(life[rows], axis=1), "o-", label=f"{variant}: shortest expected life")
         ax.fill_between(speeds, np.nanmin(life[rows], axis=1), np.nanpercentile(life[rows], 50, axis=1), alpha=0.15)
     ax.set_xlabel("train speed [km/h]")
     ax.set_ylabel("dropper fatigue life [years]")
-    ax.set_title("Dropper life against speed (line: shortest life; band: up to the median dropper)")
+    ax.set_title(f"Dropper life against speed ({summary['members']} passages per case; band: up to the median dropper)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     buf = io.BytesIO()
@@ -245,8 +213,7 @@ def run_study_job(store: Any, record: Any, progress: Any) -> dict[str, Any]:
 
     settings = get_settings()
     req = StudyRequest.model_validate_json(record.request_json)
-    workers = int(os.environ.get("DROPPERLIFE_STUDY_WORKERS", settings.workers))
-    executor = make_executor(settings.dask_scheduler, workers)
+    executor = make_executor(settings.dask_scheduler, settings.member_processes)
     try:
         outcome = run_study(req, executor, progress.report)
     finally:

@@ -161,6 +161,47 @@ BAD_ASSESSMENTS = [
 ]
 
 
+MIX = {"types": [{"name": "a", "train": {"speed_kmh": 300}, "trains_per_day": 10}]}
+
+
+def mix(**changes: Any) -> dict[str, Any]:
+    """A one-type mix request with the type's fields changed."""
+    t = copy.deepcopy(MIX["types"][0])
+    for key, value in changes.items():
+        if key == "train":
+            t["train"].update(value)
+        else:
+            t[key] = value
+    return {"traffic": {"types": [t]}}
+
+
+BAD_ASSESSMENTS += [
+    (mix(train={"speed_sigma_kmh": -1}), ["traffic", "types", 0, "train", "speed_sigma_kmh"]),
+    (mix(train={"speed_sigma_kmh": 80}), ["traffic", "types", 0, "train", "speed_sigma_kmh"]),
+    (mix(train={"speed_sigma_kmh": 70, "speed_kmh": 100}), ["traffic", "types", 0, "train", "speed_sigma_kmh"]),
+    (mix(train={"static_force_sigma_pct": -5}), ["traffic", "types", 0, "train", "static_force_sigma_pct"]),
+    (mix(train={"static_force_sigma_pct": 50}), ["traffic", "types", 0, "train", "static_force_sigma_pct"]),
+    (mix(train={"speed_kmh": 900}), ["traffic", "types", 0, "train", "speed_kmh"]),
+    (mix(train={"speed_kmh": 0}), ["traffic", "types", 0, "train", "speed_kmh"]),
+    (mix(trains_per_day=0), ["traffic", "types", 0, "trains_per_day"]),
+    (mix(name=""), ["traffic", "types", 0, "name"]),
+    ({"traffic": {"types": []}}, ["traffic", "types"]),
+    ({"traffic": {"types": [MIX["types"][0], MIX["types"][0]]}}, ["traffic", "types", 1, "name"]),
+    ({"traffic": {**MIX, "trains_per_day": 5}}, ["traffic", "trains_per_day"]),
+    ({"train": {"speed_kmh": 300}, "traffic": MIX}, ["train"]),
+    ({"traffic": {"trains_per_day": 5}}, ["train"]),
+    (body(options={"ensemble": {"members": 1}}), ["options", "ensemble", "members"]),
+    (body(options={"ensemble": {"members": 100}}), ["options", "ensemble", "members"]),
+    (body(options={"ensemble": {"seed": -1}}), ["options", "ensemble", "seed"]),
+    (body(options={"ensemble": {"ambient_sideways_mm": -1}}), ["options", "ensemble", "ambient_sideways_mm"]),
+    (body(options={"run_in_spans": 10}), ["options", "run_in_spans"]),
+    (body(options={"run_in_spans": 5, "run_out_spans": 5}), ["options", "run_out_spans"]),
+    (body(in_service={"years": -1}), ["in_service", "years"]),
+    (body(in_service={"consumed_damage": {"99-1": 0.1}}), ["in_service", "consumed_damage", "99-1"]),
+    (body(in_service={"consumed_damage": {"5-1": -0.1}}), ["in_service", "consumed_damage", "5-1"]),
+]
+
+
 @pytest.mark.parametrize(("payload", "loc"), BAD_ASSESSMENTS)
 def test_bad_assessments_answer_422_naming_the_field(
     client: TestClient, payload: dict[str, Any], loc: list[Any]
@@ -278,8 +319,6 @@ def test_bending_from_coarse_chains_is_flagged() -> None:
     """Stress curves use the end moments, whose cycles need about 120 segments (docs/dropper.md)."""
     from types import SimpleNamespace
 
-    import numpy as np
-
     from service.convert import assessment_from_request
     from service.pipeline import _warnings
     from service.schemas import EXAMPLE_ASSESSMENT, AssessmentRequest
@@ -287,9 +326,23 @@ def test_bending_from_coarse_chains_is_flagged() -> None:
     def warnings_for(fatigue: dict[str, Any], segments: int) -> list[str]:
         body = {**EXAMPLE_ASSESSMENT, "fatigue": fatigue, "options": {"dropper_segments": segments}}
         a = assessment_from_request(AssessmentRequest.model_validate(body))
-        return _warnings(a, SimpleNamespace(static_presag_error_m=0.0), np.arange(0), [], [])  # type: ignore[arg-type]
+        return _warnings(a, SimpleNamespace(contact_statistics=lambda: []), [])  # type: ignore[arg-type]
 
     stress = {"curve": "illustrative-dropper-wire-stress-k5"}
     assert any("bending damage is underestimated" in w for w in warnings_for(stress, 30))
     assert not any("bending damage" in w for w in warnings_for(stress, 120))
     assert not any("bending damage" in w for w in warnings_for({"curve": "illustrative-dropper-load-k5"}, 30))
+
+
+def test_the_one_train_request_is_a_one_type_mix() -> None:
+    """The old request shape (train + traffic.trains_per_day) is the mix of one type named "train":
+    the same domain assessment, so the same members and the same numbers."""
+    from service.convert import assessment_from_request
+    from service.schemas import AssessmentRequest
+
+    old = {"train": {"speed_kmh": 280, "pantographs": [{}, {"position_m": 150}]}, "traffic": {"trains_per_day": 70}}
+    new = {"traffic": {"types": [{"name": "train", "train": old["train"], "trains_per_day": 70}]}}
+    a = assessment_from_request(AssessmentRequest.model_validate(old))
+    b = assessment_from_request(AssessmentRequest.model_validate(new))
+    assert a == b
+    assert a.traffic[0].speed_scatter_m_s == pytest.approx(2.0 / 3.6) and a.ensemble.members == 32

@@ -21,15 +21,23 @@ from typing import Any
 import httpx
 import pytest
 
-from service.schemas import EXAMPLE_ASSESSMENT
+from service.schemas import EXAMPLE_ASSESSMENT, EXAMPLE_ONE_TRAIN
 
 pytestmark = pytest.mark.slow
+
+REFERENCE: dict[str, Any] = {
+    **EXAMPLE_ASSESSMENT,
+    "options": {**EXAMPLE_ASSESSMENT["options"], "ensemble": {"members": 4}},
+}
+"""The README's two-type mix on the reference line, with 4 passages per type (the tests' budget)."""
+
+ONE_TRAIN: dict[str, Any] = {**EXAMPLE_ONE_TRAIN, "options": {"ensemble": {"members": 2}}}
 
 SMALL: dict[str, Any] = {
     "line": {"preset": "en50318-2002", "n_spans": 3},
     "train": {"speed_kmh": 250},
     "traffic": {"trains_per_day": 50},
-    "options": {"droppers": {"spans": [2, 2]}},
+    "options": {"droppers": {"spans": [2, 2]}, "ensemble": {"members": 2}},
 }
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -122,7 +130,7 @@ def wait_running(client: httpx.Client, job_id: str, stage: str | None = None) ->
 def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """The reference assessment run uninterrupted: its status, table and a plot."""
     with running(tmp_path_factory.mktemp("reference")) as server, server.client() as c:
-        r = c.post("/v1/assessments", json=EXAMPLE_ASSESSMENT)
+        r = c.post("/v1/assessments", json=REFERENCE)
         assert r.status_code == 202, r.text
         job_id = r.json()["id"]
         assert r.headers["location"] == f"/v1/assessments/{job_id}"
@@ -147,34 +155,45 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
 def test_reference_assessment_over_http(reference: dict[str, Any]) -> None:
     job = reference["job"]
     assert job["status"] == "succeeded", job.get("error")
-    assert {"catenary", "droppers", "fatigue"} <= set(job["timings_s"])
-    assert reference["stages"] & {"catenary", "droppers"}
+    assert "members" in job["timings_s"] and reference["stages"] == {"members"}
     table = reference["table"]
     assert len(table) == 90
     for row in table:
         assert row["life_years"] is not None and 0 < row["life_years"] < float("inf")
-        assert row["life_passages"] > 0 and row["damage_per_passage"] > 0
+        assert row["life_passages"] > 0 and row["damage_per_passage"] > 0 and row["damage_per_year_se"] > 0
         assert row["max_force_n"] >= row["static_force_n"] > 0
-    critical = job["summary"]["critical_droppers"]
-    assert critical and critical[0]["id"] == min(table, key=lambda r: r["life_years"])["id"]
-    stats = job["summary"]["contact_force"][0]
-    assert 110 <= stats["mean_n"] <= 120 and 32 <= stats["std_n"] <= 40  # the EN 50318 ranges at 300 km/h
-    assert any("illustrative" in w for w in job["summary"]["warnings"])
-    assert any("one draw of that spread" in w for w in job["summary"]["warnings"])  # every dropper goes slack
+        lo, hi = row["life_years_ci95"]
+        assert lo < row["life_years"] < hi
+        assert set(row["damage_per_passage_by_type"]) == {"single unit", "double unit"}
+    summary = job["summary"]
+    critical = summary["critical_droppers"]
+    inside = [r for r in table if r["edge"] is None]
+    assert critical and critical[0]["id"] == min(inside, key=lambda r: r["life_years"])["id"]
+    assert {r["edge"] for r in table} == {None, "run-in", "run-out"}
+    assert all(c["edge"] is None for c in critical)
+    assert sum(r["prob_top5"] for r in table) == pytest.approx(5.0)
+    stats = {(s["train_type"], s["pantograph"]): s for s in summary["contact_force"]}
+    assert set(stats) == {("single unit", 0), ("double unit", 0), ("double unit", 1)}
+    single = stats[("single unit", 0)]
+    assert 110 <= single["mean_n"] <= 120 and 32 <= single["std_n"] <= 40  # the EN 50318 ranges at 300 km/h
+    assert summary["ensemble"]["members"] == 4 and len(summary["ensemble"]["train_types"][1]["member_speeds_kmh"]) == 4
+    assert any("illustrative" in w for w in summary["warnings"])
+    assert any("mean over 4 simulated passages" in w for w in summary["warnings"])  # every dropper goes slack
     for name, resp in reference["plots"].items():
         assert resp.status_code == 200 and resp.headers["content-type"] == "image/png", name
         assert resp.content.startswith(PNG) and len(resp.content) > 5000, name
     detail = reference["detail"].json()
     assert len(detail["time_s"]) <= 500 and len(detail["bottom_force_n"]) == len(detail["time_s"])
     assert sum(detail["cycles"]["counts"]) > 0 and detail["critical_end"] in ("top", "bottom")
+    assert detail["life"]["id"] == "5-1" and len(detail["member_damage_per_passage"]["double unit"]) == 4
 
 
 def test_restart_while_running_gives_the_uninterrupted_result(reference: dict[str, Any], tmp_path: Path) -> None:
     server = Server(tmp_path).start()
     try:
         with server.client() as c:
-            job_id = c.post("/v1/assessments", json=EXAMPLE_ASSESSMENT).json()["id"]
-            wait_running(c, job_id, stage="catenary")
+            job_id = c.post("/v1/assessments", json=REFERENCE).json()["id"]
+            wait_running(c, job_id, stage="members")
         server.kill()
         server.start()
         with server.client() as c:
@@ -189,7 +208,7 @@ def test_restart_while_running_gives_the_uninterrupted_result(reference: dict[st
 
 def test_cancel_a_running_job_and_a_crash_fails_only_its_job(tmp_path: Path) -> None:
     with running(tmp_path) as server, server.client() as c:
-        body = {**EXAMPLE_ASSESSMENT, "train": {"speed_kmh": 280}}
+        body = {**ONE_TRAIN, "train": {"speed_kmh": 280}}
         job_id = c.post("/v1/assessments", json=body).json()["id"]
         wait_running(c, job_id)
         r = c.delete(f"/v1/assessments/{job_id}")
@@ -198,9 +217,9 @@ def test_cancel_a_running_job_and_a_crash_fails_only_its_job(tmp_path: Path) -> 
         assert c.get(f"/v1/assessments/{job_id}").json()["status"] == "cancelled"
 
         # a worker that dies fails its job, and the server goes on
-        body = {**EXAMPLE_ASSESSMENT, "train": {"speed_kmh": 270}}
+        body = {**ONE_TRAIN, "train": {"speed_kmh": 270}}
         victim = c.post("/v1/assessments", json=body).json()["id"]
-        wait_running(c, victim, stage="catenary")
+        wait_running(c, victim, stage="members")
         time.sleep(0.3)
         with sqlite3.connect(tmp_path / "jobs.sqlite3") as con:
             pid = con.execute("SELECT worker_pid FROM jobs WHERE id=?", (victim,)).fetchone()[0]
@@ -216,9 +235,9 @@ def test_a_crash_requeues_the_other_job_of_the_broken_pool(tmp_path: Path) -> No
     """Two jobs run; one worker is killed: its job fails, the other (its worker stopped by the
     broken pool, not by its job) runs again and succeeds on its second attempt."""
     with running(tmp_path) as server, server.client() as c:
-        victim = c.post("/v1/assessments", json={**EXAMPLE_ASSESSMENT, "train": {"speed_kmh": 260}}).json()["id"]
-        innocent = c.post("/v1/assessments", json={**EXAMPLE_ASSESSMENT, "train": {"speed_kmh": 250}}).json()["id"]
-        wait_running(c, victim, stage="catenary")
+        victim = c.post("/v1/assessments", json={**ONE_TRAIN, "train": {"speed_kmh": 260}}).json()["id"]
+        innocent = c.post("/v1/assessments", json={**ONE_TRAIN, "train": {"speed_kmh": 250}}).json()["id"]
+        wait_running(c, victim, stage="members")
         wait_running(c, innocent)
         with sqlite3.connect(tmp_path / "jobs.sqlite3") as con:
             pid = con.execute("SELECT worker_pid FROM jobs WHERE id=?", (victim,)).fetchone()[0]
@@ -258,7 +277,7 @@ def test_ten_concurrent_submissions_all_complete(tmp_path: Path) -> None:
 
 def test_a_job_past_the_runtime_limit_fails_with_a_clear_error(tmp_path: Path) -> None:
     with running(tmp_path, DROPPERLIFE_JOB_TIMEOUT_S="1") as server, server.client() as c:
-        job_id = c.post("/v1/assessments", json=EXAMPLE_ASSESSMENT).json()["id"]
+        job_id = c.post("/v1/assessments", json=ONE_TRAIN).json()["id"]
         job = wait_for(c, job_id, ("failed", "succeeded"), timeout_s=120)
         assert job["status"] == "failed"
         assert "runtime limit of 1 s" in job["error"] and "DROPPERLIFE_JOB_TIMEOUT_S" in job["error"]

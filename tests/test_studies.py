@@ -21,7 +21,7 @@ STUDY: dict[str, Any] = {
     "line": {"preset": "en50318-2002", "n_spans": 3},
     "speeds_kmh": [200, 230, 260, 290, 320],
     "traffic": {"trains_per_day": 50},
-    "options": {"droppers": {"spans": [2, 2]}},
+    "options": {"droppers": {"spans": [2, 2]}, "ensemble": {"members": 3}},
 }
 
 

@@ -14,6 +14,7 @@ from ..deps import RunnerDep, SettingsDep, StoreDep
 from ..pipeline import load_arrays, load_table
 from ..schemas import (
     EXAMPLE_ASSESSMENT,
+    EXAMPLE_ONE_TRAIN,
     AssessmentRequest,
     AssessmentStatus,
     DropperDetail,
@@ -28,16 +29,24 @@ router = APIRouter(prefix="/v1/assessments", tags=["assessments"])
 KIND = "assessment"
 
 EXAMPLES = {
-    "en50318-300": {
-        "summary": "EN 50318:2002 reference line at 300 km/h",
-        "description": "The reference catenary and pantograph, 120 trains a day, illustrative load curve.",
+    "en50318-mix": {
+        "summary": "EN 50318:2002 reference line under a two-type mix",
+        "description": "80 single units at 300 km/h and 40 double units (two pantographs 200 m apart) at 280 km/h a "
+        "day, 32 passages per type, illustrative load curve.",
         "value": EXAMPLE_ASSESSMENT,
-    }
+    },
+    "en50318-300": {
+        "summary": "EN 50318:2002 reference line, one train at 300 km/h",
+        "description": "The reference catenary and pantograph, 120 trains a day, illustrative load curve.",
+        "value": EXAMPLE_ONE_TRAIN,
+    },
 }
 
 
-def check_limits(a: Assessment, settings: Settings) -> None:
-    line, train = a.line, a.train
+def check_limits(a: Assessment, settings: Settings, one_train: bool = False) -> None:
+    """422 for requests beyond the service's size limits; ``one_train``: the request gave its
+    train as ``train`` (not as ``traffic.types``), which is where a speed error points."""
+    line = a.line
     if line.n_spans > settings.max_spans:
         raise LimitError(
             ("line", "n_spans"),
@@ -49,19 +58,36 @@ def check_limits(a: Assessment, settings: Settings) -> None:
             ("line", "dropper_positions_m"),
             f"{n_droppers} droppers exceed the limit of {settings.max_droppers} (DROPPERLIFE_MAX_DROPPERS)",
         )
-    duration = (line.length_m + train.pantograph_offsets_m[-1]) / train.speed_m_s
-    if duration > settings.max_simulated_s:
+    k = a.ensemble.members
+    if k > settings.max_members:
         raise LimitError(
-            ("train", "speed_kmh"),
-            f"the passage lasts {duration:.1f} s of simulated time, beyond the limit of "
-            f"{settings.max_simulated_s:g} s (DROPPERLIFE_MAX_SIMULATED_S)",
+            ("options", "ensemble", "members"),
+            f"{k} members exceed the limit of {settings.max_members} (DROPPERLIFE_MAX_MEMBERS)",
         )
-    steps = duration / a.settings.time_step_s
-    if steps > settings.max_time_steps:
+    runs = k * len(a.traffic)
+    if runs > settings.max_member_runs:
         raise LimitError(
-            ("options", "time_step_s"),
-            f"{steps:.0f} time steps exceed the limit of {settings.max_time_steps} (DROPPERLIFE_MAX_TIME_STEPS)",
+            ("options", "ensemble", "members"),
+            f"{k} members x {len(a.traffic)} train types = {runs} simulated passages exceed the limit of "
+            f"{settings.max_member_runs} (DROPPERLIFE_MAX_MEMBER_RUNS)",
         )
+    for i, tt in enumerate(a.traffic):
+        loc: tuple[str | int, ...] = ("train",) if one_train else ("traffic", "types", i, "train")
+        train = tt.train
+        slowest = max(train.speed_m_s - 4.0 * tt.speed_scatter_m_s, 0.05 * train.speed_m_s)
+        duration = (line.length_m + train.pantograph_offsets_m[-1]) / slowest
+        if duration > settings.max_simulated_s:
+            raise LimitError(
+                (*loc, "speed_kmh"),
+                f"a passage lasts up to {duration:.1f} s of simulated time, beyond the limit of "
+                f"{settings.max_simulated_s:g} s (DROPPERLIFE_MAX_SIMULATED_S)",
+            )
+        steps = duration / a.settings.time_step_s
+        if steps > settings.max_time_steps:
+            raise LimitError(
+                ("options", "time_step_s"),
+                f"{steps:.0f} time steps exceed the limit of {settings.max_time_steps} (DROPPERLIFE_MAX_TIME_STEPS)",
+            )
 
 
 def status_of(job: JobRecord) -> AssessmentStatus:
@@ -96,7 +122,7 @@ def create_assessment(
     settings: SettingsDep,
 ) -> AssessmentStatus:
     assessment = assessment_from_request(req)
-    check_limits(assessment, settings)
+    check_limits(assessment, settings, one_train=req.train is not None)
     with at(("line",)):
         build_model(assessment.line, assessment.settings.element_length_m)  # statics: physically possible?
     return status_of(jobs.submit(store, runner, settings, response, req, KIND, router.prefix))
@@ -145,7 +171,7 @@ def list_droppers(job_id: str, store: StoreDep) -> list[dict[str, Any]]:
 @router.get(
     "/{job_id}/droppers/{dropper_id}",
     operation_id="getDropper",
-    summary="Force and end-moment histories and cycle counts of one dropper",
+    summary="One dropper: its ensemble figures, every member's damage, and one passage's histories and cycles",
     response_model=DropperDetail,
 )
 def get_dropper(
@@ -154,7 +180,7 @@ def get_dropper(
     store: StoreDep,
     max_points: Annotated[int, Query(ge=10, le=200_000, description="Decimate histories to this many points")] = 20_000,
 ) -> DropperDetail:
-    _done(store, job_id)
+    job = _done(store, job_id)
     folder = store.result_dir(job_id)
     table = load_table(folder)
     ids = [row["id"] for row in table]
@@ -169,10 +195,19 @@ def get_dropper(
     fstep = max(1, int(-(-fem_t.size // max_points)))
     lo, hi = int(arr["cycle_offsets"][j]), int(arr["cycle_offsets"][j + 1])
     row = table[j]
+    end = 0 if row["critical_end"] == "top" else 1
+    types = [t["name"] for t in (job.summary or {}).get("ensemble", {}).get("train_types", [])]
+    damage = arr["member_damage"]
+    first = types[0] if types else "train"
     return DropperDetail(
         id=dropper_id,
         span=row["span"],
         position_m=row["position_m"],
+        life=row,
+        member_damage_per_passage={
+            name: damage[t, :, j, end].astype(float).tolist() for t, name in enumerate(types or ["train"])
+        },
+        passage=f"member 0 of {first!r}: one simulated passage (its speed and ambient state drawn like the others)",
         time_s=t[::step].tolist(),
         top_force_n=arr["mb_top_force_n"][j, :n_valid:step].astype(float).tolist(),
         bottom_force_n=arr["mb_bottom_force_n"][j, :n_valid:step].astype(float).tolist(),
@@ -185,7 +220,7 @@ def get_dropper(
             "means": arr["cycle_means"][lo:hi].tolist(),
             "counts": arr["cycle_counts"][lo:hi].tolist(),
         },
-        damage_per_passage=row["damage_per_passage"],
+        damage_per_passage=float(damage[0, 0, j].max()),
         critical_end=str(arr["critical_end"][j]),
     )
 

@@ -52,7 +52,7 @@ def create_study(
         prefix: tuple[str | int, ...] = () if name == "base" else ("variants", names.index(name))
         try:
             a = assessment_from_request(case)
-            check_limits(a, settings)
+            check_limits(a, settings, one_train=True)
             if name not in built:
                 with at(("line",)):
                     build_model(a.line, a.settings.element_length_m)
