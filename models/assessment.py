@@ -236,8 +236,8 @@ class Assessment:
 def edge_spans(a: Assessment) -> tuple[int, int]:
     """Run-in and run-out spans (docs/lives.md, Along the line): the given ones, or the rule
     measured on the EN 50318 line extended to 30 spans (250 and 300 km/h): the loads build up
-    over the first ``RUN_IN_SPANS`` spans after the model's start (about 5 spans at 250 km/h, 10
-    at 300 km/h) and the last ``RUN_OUT_SPANS`` see its end (1 to 2 spans). On a line too short
+    over the first ``RUN_IN_SPANS`` spans after the model's start (8 spans at 250 km/h, 11 at 300
+    km/h) and the last ``RUN_OUT_SPANS`` see its end (3 at both). On a line too short
     for both, the run-in is shortened first (its droppers carry less than steady loads, the
     run-out's more), so that one span stays between them."""
     n = a.line.n_spans
@@ -253,10 +253,10 @@ def edge_spans(a: Assessment) -> tuple[int, int]:
     return run_in, run_out
 
 
-RUN_IN_SPANS = 10
+RUN_IN_SPANS = 11
 """Default run-in spans: the build-up measured at 300 km/h (docs/lives.md, Along the line)."""
-RUN_OUT_SPANS = 2
-"""Default run-out spans: the end effect measured at 250 km/h (docs/lives.md, Along the line)."""
+RUN_OUT_SPANS = 3
+"""Default run-out spans: the end effect measured at 250 and 300 km/h (docs/lives.md)."""
 
 STEADY_SPANS = RUN_IN_SPANS + RUN_OUT_SPANS + 1
 """A line of fewer spans has no span with steady loads (the summary warns)."""
