@@ -121,9 +121,9 @@ def solve_local(
 
 
 @njit(cache=True)
-def _rhs_row(mu: np.ndarray, const: np.ndarray, extra: np.ndarray, q: np.ndarray, j: int) -> float:
-    """Row j of const + extra + M q, with bounds (``mu[o, j] = M[j, j + o]``, M symmetric)."""
-    s = const[j] + extra[j]
+def _rhs_row(mu: np.ndarray, const: np.ndarray, q: np.ndarray, j: int) -> float:
+    """Row j of const + M q, with bounds (``mu[o, j] = M[j, j + o]``, M symmetric)."""
+    s = const[j]
     for o in range(6):
         if j + o < q.size:
             s += mu[o, j] * q[j + o]
@@ -134,10 +134,9 @@ def _rhs_row(mu: np.ndarray, const: np.ndarray, extra: np.ndarray, q: np.ndarray
 
 
 @njit(cache=True)
-def rhs_forward(
-    mu: np.ndarray, const: np.ndarray, extra: np.ndarray, q: np.ndarray, vu: np.ndarray, y: np.ndarray, m: int
-) -> None:
-    """y = V^-T (const + extra + M q) on the leading m rows, in one pass; extra is zeroed.
+def rhs_forward(mu: np.ndarray, const: np.ndarray, q: np.ndarray, vu: np.ndarray, y: np.ndarray, m: int) -> None:
+    """y = V^-T (const + M q) on the leading m rows, in one pass (``const`` holds this step's
+    sparse terms too).
 
     ``mu[o, j] = M[j, j + o]`` and ``vu[r, i] = V[i, i + 1 + r]`` (o, r + 1 = 0..5): the
     symmetric M and the unit factor V are each stored once, by their upper diagonals, and read
@@ -149,8 +148,7 @@ def rhs_forward(
     nf = q.size
     head = 5 if m > 5 else m
     for j in range(head):
-        s = _rhs_row(mu, const, extra, q, j)
-        extra[j] = 0.0
+        s = _rhs_row(mu, const, q, j)
         for d in range(1, j + 1):
             s -= vu[d - 1, j - d] * y[j - d]
         y[j] = s
@@ -162,22 +160,20 @@ def rhs_forward(
         b1, b2, b3, b4, b5 = mu[1, 4:], mu[2, 3:], mu[3, 2:], mu[4, 1:], mu[5, 0:]
         q0, q1, q2, q3, q4, q5 = q[0:], q[1:], q[2:], q[3:], q[4:], q[5:]
         q6, q7, q8, q9, q10 = q[6:], q[7:], q[8:], q[9:], q[10:]
-        c, ex = const[5:], extra[5:]
+        c = const[5:]
         # V[j - d, j] = vu[d - 1, j - d]
         v1, v2, v3, v4, v5 = vu[0, 4:], vu[1, 3:], vu[2, 2:], vu[3, 1:], vu[4, 0:]
         y0, y1, y2, y3, y4, y5 = y[0:], y[1:], y[2:], y[3:], y[4:], y[5:]
         for k in range(n):
-            b = (c[k] + ex[k]) + (
+            b = c[k] + (
                 ((b5[k] * q0[k] + b4[k] * q1[k]) + (b3[k] * q2[k] + b2[k] * q3[k]))
                 + ((b1[k] * q4[k] + a0[k] * q5[k]) + (a1[k] * q6[k] + a2[k] * q7[k]))
                 + ((a3[k] * q8[k] + a4[k] * q9[k]) + a5[k] * q10[k])
             )
-            ex[k] = 0.0
             s = (b - (v5[k] * y0[k] + v4[k] * y1[k])) - (v3[k] * y2[k] + v2[k] * y3[k])
             y5[k] = s - v1[k] * y4[k]
     for j in range(max(last, head), m):
-        s = _rhs_row(mu, const, extra, q, j)
-        extra[j] = 0.0
+        s = _rhs_row(mu, const, q, j)
         s = (s - (vu[4, j - 5] * y[j - 5] + vu[3, j - 4] * y[j - 4])) - (
             vu[2, j - 3] * y[j - 3] + vu[1, j - 2] * y[j - 2]
         )
@@ -321,7 +317,7 @@ def run_steps(
     active = np.empty(n_p, dtype=np.int64)
     u_free = np.empty((n_p, nm))
     head_free = np.empty(n_p)
-    extra = np.zeros(nf)
+    work = const.copy()  # const plus this step's sparse terms (restored after each pass)
     e_free = np.empty(nd)
     for n in range(n_start, n_stop):
         cur = buf[(n - 1) % 2]
@@ -334,24 +330,37 @@ def run_steps(
             f = c_taut * t if t > 0.0 else 0.0
             f += c_kd * (pk[mw[j]] - pk[cw[j]])
             if mw[j] < m:
-                extra[mw[j]] += f
+                work[mw[j]] += f
             if cw[j] < m:
-                extra[cw[j]] -= f
+                work[cw[j]] -= f
         for r in range(n_dash):
             i = dash_idx[r]
             if i < m:
-                extra[i] += dash_val[r] * (dash_coef[0] * xs[i] + dash_coef[1] * vs[i] + dash_coef[2] * acc[i])
+                work[i] += dash_val[r] * (dash_coef[0] * xs[i] + dash_coef[1] * vs[i] + dash_coef[2] * acc[i])
         if m < nf:
             for r in range(5):
-                extra[m - 5 + r] -= coupling[m, r]
+                work[m - 5 + r] -= coupling[m, r]
         for p in range(n_p):
             row = prev_row[p]
             if row >= 0 and lam[p] != 0.0:
                 c = af * lam[p]
                 for r in range(t_k[row]):
-                    extra[t_idx[row, r]] += c * prev_wts[p, r]
+                    work[t_idx[row, r]] += c * prev_wts[p, r]
         # 2. right-hand side and forward substitution; 3. backward substitution and new state
-        rhs_forward(m_upper, const, extra, q, v_upper, y, m)
+        rhs_forward(m_upper, work, q, v_upper, y, m)
+        for j in range(nd):
+            work[mw[j]] = const[mw[j]]
+            work[cw[j]] = const[cw[j]]
+        for r in range(n_dash):
+            work[dash_idx[r]] = const[dash_idx[r]]
+        if m < nf:
+            for r in range(5):
+                work[m - 5 + r] = const[m - 5 + r]
+        for p in range(n_p):
+            row = prev_row[p]
+            if row >= 0:
+                for r in range(t_k[row]):
+                    work[t_idx[row, r]] = const[t_idx[row, r]]
         backward_update(v_upper, scale, y, gamma_k, pk, xs, vs, acc, nxt, combined, m)
         x = nxt[1]
         for j in range(nd):

@@ -86,20 +86,13 @@ def per_position(r: AssessmentResult) -> tuple[np.ndarray, np.ndarray]:
     return mean, se
 
 
-def steady_from(mean: np.ndarray, se: np.ndarray, last: int, sigmas: float = 3.0) -> int:
-    """First span (1-based) from which every position's twins up to span ``last`` agree with
-    their pooled mean within ``sigmas`` of the combined standard error."""
-    n = mean.shape[0]
-    for first in range(1, last):
-        rows = slice(first - 1, last)
-        m, s = mean[rows], se[rows]
-        w = 1.0 / s**2
-        pooled = (w * m).sum(axis=0) / w.sum(axis=0)
-        pooled_se = 1.0 / np.sqrt(w.sum(axis=0))
-        z = (m - pooled) / np.sqrt(np.maximum(s**2 - pooled_se**2, 1e-300))
-        if np.all(np.abs(z) <= sigmas):
-            return first
-    return n
+def twin_scores(mean: np.ndarray, se: np.ndarray) -> np.ndarray:
+    """(spans, k): each dropper's expected damage against the weighted mean of its twins (the
+    same position k in the other spans given), in standard errors of the difference."""
+    w = 1.0 / se**2
+    pooled = (w * mean).sum(axis=0) / w.sum(axis=0)
+    pooled_se = 1.0 / np.sqrt(w.sum(axis=0))
+    return np.asarray((mean - pooled) / np.sqrt(np.maximum(se**2 - pooled_se**2, 1e-300)))
 
 
 def along(args: argparse.Namespace) -> None:
@@ -112,9 +105,22 @@ def along(args: argparse.Namespace) -> None:
     print(header)
     for s in range(n):
         print(f"{s + 1:4d} " + " ".join(f"{1e6 * mean[s, k]:6.2f}+-{1e6 * se[s, k]:4.2f}" for k in range(per_span)))
-    for run_out in (1, 2, 3):
-        first = steady_from(mean, se, n - run_out)
-        print(f"run-out {run_out}: twins agree within 3 SE from span {first} to span {n - run_out}")
+    print("\nmarkdown (damage per passage x 1e6, +- standard error):")
+    print("| span | " + " | ".join(f"k = {k + 1}" for k in range(per_span)) + " |")
+    print("|---|" + "---|" * per_span)
+    for s in range(n):
+        print(
+            f"| {s + 1} | "
+            + " | ".join(f"{1e6 * mean[s, k]:.2f} ± {1e6 * se[s, k]:.2f}" for k in range(per_span))
+            + " |"
+        )
+    print("\ntwins against their pooled mean (spans run_in + 1 .. n - run_out):")
+    for run_in in (8, 10, 11, 12):
+        for run_out in (1, 2, 3):
+            z = twin_scores(mean[run_in : n - run_out], se[run_in : n - run_out])
+            print(f"  run-in {run_in:2d}, run-out {run_out}: spans {run_in + 1}-{n - run_out}: {np.sum(np.abs(z) > 3)} "
+                  f"of {z.size} beyond 3 SE (largest {np.abs(z).max():.2f}), {np.sum(np.abs(z) > 2)} beyond 2 SE "
+                  f"(a normal error: {0.0455 * z.size:.1f})")  # fmt: skip
     if args.out is not None:
         figure_along(mean, se, args.out / f"lives_along_{n}_spans_{args.speed:.0f}.png", args.members, args.speed)
 

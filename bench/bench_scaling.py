@@ -1,0 +1,100 @@
+"""Benchmark: cost against the length of the line: one passage of the EN 50318 line extended to
+10, 20 and 40 spans at 300 km/h (catenary, every dropper, fatigue), each in a fresh process.
+
+Run from the repository root: ``python bench/bench_scaling.py [--spans 10 20 40]``.
+
+Prints, per line, the wall time of the stages (one process, after the compiled kernels are
+loaded), the time per span-passage and the process's peak resident memory. The dropper and
+fatigue stages grow with the number of droppers; the catenary's steps grow with the line and so
+does the work of each step (the whole wire behind the pantograph keeps ringing, and the wire
+ahead of it is at rest only until the fastest waves get there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def one(spans: int) -> dict[str, float]:
+    """One passage on an n-span line, in this process."""
+    sys.path.insert(0, str(ROOT))
+    import dataclasses
+
+    from fatigue import preset_curve
+    from models.assessment import Assessment, Ensemble, FatigueSetup, TrainType, run_member
+    from models.pantograph import Train
+    from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
+
+    def assessment(n: int) -> Assessment:
+        return Assessment(
+            line=dataclasses.replace(EN50318_LINE, n_spans=n),
+            traffic=(TrainType("train", Train.single(300 / 3.6, EN50318_PANTOGRAPH), 120.0),),
+            fatigue=FatigueSetup(preset_curve("illustrative-dropper-load-k5")),
+            ensemble=Ensemble(members=2),
+        )
+
+    run_member(assessment(1), 0, 0)  # the compiled kernels loaded (not timed)
+    marks: dict[str, float] = {}
+
+    def report(stage: str, fraction: float) -> None:
+        marks.setdefault(stage, time.perf_counter())
+
+    t0 = time.perf_counter()
+    run_member(assessment(spans), 0, 0, report=report)
+    t1 = time.perf_counter()
+    return {
+        "spans": spans,
+        "catenary_s": marks["droppers"] - t0,
+        "droppers_s": marks["fatigue"] - marks["droppers"],
+        "fatigue_s": t1 - marks["fatigue"],
+        "wall_s": t1 - t0,
+        "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--spans", type=int, nargs="+", default=[10, 20, 40])
+    parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child is not None:
+        print(json.dumps(one(args.child)))
+        return 0
+    print("one passage at 300 km/h on the EN 50318 line extended to n spans (fresh process each)")
+    names = ("spans", "catenary", "droppers", "fatigue", "wall", "per span", "peak MiB")
+    print(" ".join(f"{n:>9s}" for n in names))
+    rows = []
+    for n in args.spans:
+        out = subprocess.run(
+            [sys.executable, __file__, "--child", str(n)], check=True, capture_output=True, text=True, cwd=ROOT
+        )
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        rows.append(r)
+        print(
+            f"{n:9d} {r['catenary_s']:8.2f}s {r['droppers_s']:8.2f}s {r['fatigue_s']:8.2f}s {r['wall_s']:8.2f}s "
+            f"{r['wall_s'] / n:8.3f}s {r['peak_mib']:9.0f}"
+        )
+    base = rows[0]
+
+    def per_span(r: dict[str, float], key: str) -> float:
+        return r[key] / r["spans"] / (base[key] / base["spans"])
+
+    for r in rows[1:]:
+        print(
+            f"{r['spans']:.0f} vs {base['spans']:.0f} spans: time per span x {per_span(r, 'wall_s'):.2f} (catenary x "
+            f"{per_span(r, 'catenary_s'):.2f}, droppers x {per_span(r, 'droppers_s'):.2f}), memory per span x "
+            f"{per_span(r, 'peak_mib'):.2f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
