@@ -38,6 +38,7 @@ import numpy.typing as npt
 from fatigue import MeanStressCorrection, Section, SNCurve, assess_history
 from fatigue.ensemble import EnsembleLives, RemainingLife, ensemble_lives, remaining_life
 
+from ._process import end_with_parent, limit_blas_threads
 from .dropper import ChainSettings
 from .dropper_line import AMBIENT_SIDEWAYS_M, LINE_SETTINGS, ambient_sideways_states, simulate_line, spliced_history
 from .dynamics import CatenaryResult, SimulationSettings, simulate
@@ -563,14 +564,6 @@ def assess(
     return summarise(a, members)
 
 
-def limit_blas_threads() -> None:
-    """Pool initializer: one BLAS thread per member process (the members are the parallelism,
-    and idle BLAS threads spin on the other processes' cores)."""
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(limits=1)
-
-
 def summarise(a: Assessment, members: list[list[Member]]) -> AssessmentResult:
     """The statistics of given members (``members[t][k]``, every type with the same K)."""
     idx = selected_droppers(a)
@@ -641,6 +634,7 @@ __all__ = [
     "default_speed_sigma_m_s",
     "dropper_id",
     "edge_spans",
+    "end_with_parent",
     "limit_blas_threads",
     "member_draws",
     "run_member",

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ._process import limit_blas_threads
 from .dropper import (
     Chain,
     ChainHistory,
@@ -315,9 +316,7 @@ def _attach_shared(shares: Any, stop: Any) -> None:
     The worker's BLAS is kept to one thread: a forked worker inherits the parent's BLAS thread
     pool, whose idle threads spin after every call (the chain's statics use LAPACK) and took
     the other worker's core; with two workers each ran 7 times slower."""
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(limits=1)
+    limit_blas_threads()
     _SHARED["shares"], _SHARED["stop"] = shares, stop
 
 

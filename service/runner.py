@@ -121,6 +121,9 @@ def run_job(data_dir: str, job_id: str, attempt: int, timeout_s: float) -> str:
 def _worker_init() -> None:  # pragma: no cover - runs in the workers
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from models._process import end_with_parent
+
+    end_with_parent()  # a job worker (and, through theirs, its member processes) ends with the server
 
 
 class JobRunner:
