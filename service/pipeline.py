@@ -193,12 +193,14 @@ def _warnings(a: Assessment, r: AssessmentResult, rows: list[dict[str, Any]]) ->
                 "(options.ensemble.members) narrow it as 1 / sqrt(K)"
             )
     run_in, run_out = edge_spans(a)
+    first, last = run_in + 1, a.line.n_spans - run_out
+    ranked = f"span {first} is" if first == last else f"spans {first}-{last} are"
     if a.line.n_spans < STEADY_SPANS and (a.run_in_spans is None or a.run_out_spans is None):
         out.append(
             f"the line has {a.line.n_spans} spans: its loads do not reach the steady state of a long line (they "
             f"build up over about {RUN_IN_SPANS} spans at 300 km/h, and the last {RUN_OUT_SPANS} see the model's "
-            f"end: docs/lives.md); only spans {run_in + 1}-{a.line.n_spans - run_out} are ranked. Model at least "
-            f"{RUN_IN_SPANS} spans before and {RUN_OUT_SPANS} after the droppers to be assessed"
+            f"end: docs/lives.md); only {ranked} ranked. Model at least {RUN_IN_SPANS} spans before and "
+            f"{RUN_OUT_SPANS} after the droppers to be assessed"
         )
     edges = sorted({row["edge"] for row in rows if row["edge"]})
     if edges and not a.include_edges_in_critical:

@@ -245,6 +245,7 @@ EXAMPLE_ASSESSMENT: dict[str, Any] = {
     },
     "fatigue": {"curve": "illustrative-dropper-load-k5", "mean_stress": {"method": "none"}},
     "options": {"droppers": "all", "time_step_s": 0.001, "ensemble": {"members": 32, "seed": 1}},
+    "in_service": {"years": 1.5, "reference_year": 2026},
 }
 
 EXAMPLE_ONE_TRAIN: dict[str, Any] = {

@@ -141,7 +141,8 @@ def test_remaining_life_and_the_edges() -> None:
     np.testing.assert_allclose(r.remaining.remaining_years[1:], 1.0 / y[1:] - 3.0, rtol=1e-12)
     np.testing.assert_allclose(r.remaining.due_year, 2026.0 + r.remaining.remaining_years)
     # the default edge rule on lines of different lengths (run-in and run-out leave a span)
-    for spans, expected in ((10, (6, 3)), (30, (11, 3)), (15, (11, 3)), (14, (10, 3)), (4, (0, 3)), (2, (0, 1)), (1, (0, 0))):
+    cases = ((10, (6, 3)), (30, (11, 3)), (15, (11, 3)), (14, (10, 3)), (4, (0, 3)), (2, (0, 1)), (1, (0, 0)))
+    for spans, expected in cases:
         line = dataclasses.replace(EN50318_LINE, n_spans=spans)
         assert edge_spans(Assessment(line=line, traffic=(SINGLE,), fatigue=CURVE)) == expected, spans
 
