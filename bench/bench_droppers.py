@@ -2,12 +2,12 @@
 
 Run from the repository root::
 
-    /work/venv/bin/python bench/bench_droppers.py [--speed 300] [--workers 2] [--rigid]
+    python bench/bench_droppers.py [--speed 300] [--workers 2] [--rigid]
         [--figure docs/img/droppers_line_300.png] [--json]
 
 Runs the 300 km/h reference catenary (FEM), then every dropper of the 10-span line as a
-multibody chain over the window in which its ends move, all in one batch per worker (the
-droppers split by length between workers), with the wires' clamp compliance (``--rigid``: the
+multibody chain over the window in which its ends move, each at its own stable step by the
+compiled kernel (the droppers split by cost between workers), with the wires' clamp compliance (``--rigid``: the
 clamps follow the FEM rigidly). Prints the catenary time and the dropper stage's wall time
 separately, with the step, the number of steps and the simulated dropper-seconds; the figure
 shows every dropper's peak force and correlation next to the FEM's spring.
@@ -29,7 +29,7 @@ from models.dropper_line import compare_with_fem, simulate_line
 from models.en50318 import run_reference
 from models.presets import EN50318_LINE
 
-TARGET_S = 10.0
+TARGET_S = 3.0
 
 
 def figure(rows: list[dict[str, float]], speed: float, path: Path) -> None:

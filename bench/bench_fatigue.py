@@ -1,6 +1,6 @@
 """Benchmark of the fatigue package: rainflow counting and Miner damage of 10^6-sample histories.
 
-Run from the repository root: ``/work/venv/bin/python bench/bench_fatigue.py [--repeat N]``.
+Run from the repository root: ``python bench/bench_fatigue.py [--repeat N]``.
 
 (a) a band-limited, dropper-like force history: static 80 N, decaying oscillation bursts (one per
     pantograph passage, three modes), slack clipped at 0 N, low band-limited noise; 10 kHz, 100 s.

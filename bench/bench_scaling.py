@@ -41,7 +41,7 @@ def one(spans: int) -> dict[str, float]:
             ensemble=Ensemble(members=2),
         )
 
-    run_member(assessment(1), 0, 0)  # the compiled kernels loaded (not timed)
+    run_member(assessment(3), 0, 0)  # the compiled kernels loaded (not timed)
     marks: dict[str, float] = {}
 
     def report(stage: str, fraction: float) -> None:

@@ -2,9 +2,10 @@
 
 Run from the repository root: ``python bench/bench_studies.py [--full]``.
 
-Default: a 3-span line, the 9 droppers of span 2, speeds 200..320 km/h (what the tests run);
-``--full``: the 10-span reference line with all 90 droppers. Both executors run the same tasks
-(one catenary per speed, then dropper batches) and must give the same lives (checked here).
+Default: a 3-span line, the 9 droppers of span 2, speeds 200..320 km/h, 4 passages per speed;
+``--full``: the 10-span reference line with all 90 droppers, 8 passages per speed. Every executor
+runs the same tasks (one member = catenary, droppers and fatigue of one passage) and must give the
+same lives (checked here).
 """
 
 from __future__ import annotations
@@ -25,9 +26,14 @@ SMALL = {
     "line": {"preset": "en50318-2002", "n_spans": 3},
     "speeds_kmh": [200, 230, 260, 290, 320],
     "traffic": {"trains_per_day": 50},
-    "options": {"droppers": {"spans": [2, 2]}},
+    "options": {"droppers": {"spans": [2, 2]}, "ensemble": {"members": 4}},
 }
-FULL = {"line": {"preset": "en50318-2002"}, "speeds_kmh": [200, 230, 260, 290, 320], "traffic": {"trains_per_day": 120}}
+FULL = {
+    "line": {"preset": "en50318-2002"},
+    "speeds_kmh": [200, 230, 260, 290, 320],
+    "traffic": {"trains_per_day": 120},
+    "options": {"ensemble": {"members": 8}},
+}
 
 
 def main() -> int:
@@ -37,7 +43,8 @@ def main() -> int:
     parser.add_argument("--full", action="store_true")
     args = parser.parse_args()
     req = StudyRequest.model_validate(FULL if args.full else SMALL)
-    print(f"five-speed study, {'10 spans, 90 droppers' if args.full else '3 spans, 9 droppers'}")
+    what = "10 spans, 90 droppers, 8 passages" if args.full else "3 spans, 9 droppers, 4 passages"
+    print(f"five-speed study, {what} per speed")
     t0 = time.perf_counter()
     ex1 = LocalExecutor(1)
     one = run_study(req, ex1)

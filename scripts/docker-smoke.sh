@@ -236,7 +236,7 @@ if [ "$SKIP_ASSESSMENT" = 1 ]; then
     step "Assessment skipped (SMOKE_SKIP_ASSESSMENT=1)"
 else
     step "Assessment: EN 50318 line, 3 spans, 250 km/h, droppers of span 2"
-    http POST /v1/assessments '{"line": {"preset": "en50318-2002", "n_spans": 3}, "train": {"speed_kmh": 250}, "traffic": {"trains_per_day": 50}, "options": {"droppers": {"spans": [2, 2]}}}'
+    http POST /v1/assessments '{"line": {"preset": "en50318-2002", "n_spans": 3}, "train": {"speed_kmh": 250}, "traffic": {"trains_per_day": 50}, "options": {"droppers": {"spans": [2, 2]}, "ensemble": {"members": 4}}}'
     expect 202 "POST /v1/assessments"
     id=$(json 'j["id"]')
     location=$(tr -d '\r' <"$WORK/headers" | awk 'tolower($1) == "location:" {print $2}')
