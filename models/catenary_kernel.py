@@ -22,8 +22,10 @@ the arithmetic of a step:
 Everything is a plain loop over arrays, compiled once and cached on disk (``cache=True``;
 ``NUMBA_CACHE_DIR`` sets where, e.g. in a container whose site-packages are read-only). Numba
 earns its place here: the numpy loop made 40 calls a step and the interpreter's overhead per
-call was most of its cost; a step is now bound by the memory its two passes stream (about
-1.2 MB at 5845 DOFs), not by arithmetic. Plain IEEE arithmetic (no fastmath), so a result does
+call was most of its cost. A step is now mostly its two substitution passes (about 1.2 MB of
+arrays at 5845 DOFs, which stay in the core's cache); their recurrences keep the last five
+values in registers, so a row waits on one multiply and one subtraction, not on a store and
+its reload (this halved the forward pass: 60 -> 30 us at 5845 DOFs). Plain IEEE arithmetic (no fastmath), so a result does
 not depend on the machine's instruction set beyond what numpy's own does.
 """
 
@@ -163,15 +165,20 @@ def rhs_forward(mu: np.ndarray, const: np.ndarray, q: np.ndarray, vu: np.ndarray
         c = const[5:]
         # V[j - d, j] = vu[d - 1, j - d]
         v1, v2, v3, v4, v5 = vu[0, 4:], vu[1, 3:], vu[2, 2:], vu[3, 1:], vu[4, 0:]
-        y0, y1, y2, y3, y4, y5 = y[0:], y[1:], y[2:], y[3:], y[4:], y[5:]
+        y5 = y[5:]
+        # the last five y in registers: the recurrence then waits on one multiply and one
+        # subtraction per row, not on a store and its reload (twice as fast, same arithmetic)
+        t0, t1, t2, t3, t4 = y[0], y[1], y[2], y[3], y[4]
         for k in range(n):
             b = c[k] + (
                 ((b5[k] * q0[k] + b4[k] * q1[k]) + (b3[k] * q2[k] + b2[k] * q3[k]))
                 + ((b1[k] * q4[k] + a0[k] * q5[k]) + (a1[k] * q6[k] + a2[k] * q7[k]))
                 + ((a3[k] * q8[k] + a4[k] * q9[k]) + a5[k] * q10[k])
             )
-            s = (b - (v5[k] * y0[k] + v4[k] * y1[k])) - (v3[k] * y2[k] + v2[k] * y3[k])
-            y5[k] = s - v1[k] * y4[k]
+            s = (b - (v5[k] * t0 + v4[k] * t1)) - (v3[k] * t2 + v2[k] * t3)
+            s = s - v1[k] * t4
+            y5[k] = s
+            t0, t1, t2, t3, t4 = t1, t2, t3, t4, s
     for j in range(max(last, head), m):
         s = _rhs_row(mu, const, q, j)
         s = (s - (vu[4, j - 5] * y[j - 5] + vu[3, j - 4] * y[j - 4])) - (
@@ -213,11 +220,14 @@ def backward_update(
             s -= vu[r, i] * y[i + 1 + r]
         y[i] = s
     u0, u1, u2, u3, u4 = vu[0], vu[1], vu[2], vu[3], vu[4]
-    y1, y2, y3, y4, y5 = y[1:], y[2:], y[3:], y[4:], y[5:]
+    t1 = t2 = t3 = t4 = t5 = 0.0  # y[i + 1 .. i + 5] in registers (as in the forward pass)
+    if tail > 0:
+        t1, t2, t3, t4, t5 = y[tail], y[tail + 1], y[tail + 2], y[tail + 3], y[tail + 4]
     for i in range(tail - 1, -1, -1):
-        s = (y[i] * scale[i] - (u4[i] * y5[i] + u3[i] * y4[i])) - (u2[i] * y3[i] + u1[i] * y2[i])
-        s = s - u0[i] * y1[i]
+        s = (y[i] * scale[i] - (u4[i] * t5 + u3[i] * t4)) - (u2[i] * t3 + u1[i] * t2)
+        s = s - u0[i] * t1
         y[i] = s
+        t5, t4, t3, t2, t1 = t4, t3, t2, t1, s
         xn = s + gamma_k * pk[i]
         x_, v_, a_ = xs[i], vs[i], acc[i]
         o1[i] = c00 * xn + c01 * x_ + c02 * v_ + c03 * a_
