@@ -531,6 +531,8 @@ def assess(
     Members run on ``executor`` when given (a process pool, a Dask client), else on a local pool
     of ``workers`` processes, or here one after another (``workers=1``). The result is the same
     in every case, bit for bit. ``report(stage, fraction)`` gets ("members", share done).
+    The local pool's processes are spawned (a fork of a threaded parent is unsafe), so a script
+    that calls this with ``workers > 1`` needs the usual ``if __name__ == "__main__":`` guard.
     """
     require(isinstance(workers, int) and workers >= 1, "workers", f"must be an integer >= 1, got {workers!r}")
     say: Report = report or (lambda stage, fraction: None)

@@ -25,8 +25,9 @@ earns its place here: the numpy loop made 40 calls a step and the interpreter's 
 call was most of its cost. A step is now mostly its two substitution passes (about 1.2 MB of
 arrays at 5845 DOFs, which stay in the core's cache); their recurrences keep the last five
 values in registers, so a row waits on one multiply and one subtraction, not on a store and
-its reload (this halved the forward pass: 60 -> 30 us at 5845 DOFs). Plain IEEE arithmetic (no fastmath), so a result does
-not depend on the machine's instruction set beyond what numpy's own does.
+its reload (this halved the forward pass: 60 -> 30 us at 5845 DOFs). Plain IEEE arithmetic
+(no fastmath), so a result does not depend on the machine's instruction set beyond what
+numpy's own does.
 """
 
 from __future__ import annotations
