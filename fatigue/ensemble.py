@@ -142,17 +142,15 @@ def ensemble_lives(
         mu, se = mean_and_se(flat, c)
         return np.maximum(mu, 0.0).reshape(sample.shape[1:]), se.reshape(sample.shape[1:])
 
-    mean_te = np.array([estimate(d[t], t)[0] for t in range(n_types)])  # (types, droppers, ends)
+    both_ends = [estimate(d[t], t) for t in range(n_types)]  # (droppers, ends) mean and SE
     year_e = np.zeros((n_drop, 2))
     for t in range(n_types):
-        year_e = year_e + n[t] * mean_te[t]
+        year_e = year_e + n[t] * both_ends[t][0]
     end = np.argmax(year_e, axis=1)
     pick = np.arange(n_drop)
     dc = d[:, :, pick, end]  # (types, members, droppers) at the critical end
-    per_passage = np.empty((n_types, n_drop))
-    per_passage_se = np.empty((n_types, n_drop))
-    for t in range(n_types):
-        per_passage[t], per_passage_se[t] = estimate(dc[t], t)
+    per_passage = np.array([mu[pick, end] for mu, _ in both_ends])
+    per_passage_se = np.array([se[pick, end] for _, se in both_ends])
     # sums written out in the order of the types, so that a mix is exactly the sum of its parts
     per_year = np.zeros(n_drop)
     var_year = np.zeros(n_drop)

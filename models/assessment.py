@@ -29,7 +29,9 @@ import dataclasses
 import math
 import zlib
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from multiprocessing import get_context
 from typing import Any, Protocol
 
 import numpy as np
@@ -38,10 +40,10 @@ import numpy.typing as npt
 from fatigue import MeanStressCorrection, Section, SNCurve, assess_history
 from fatigue.ensemble import EnsembleLives, RemainingLife, ensemble_lives, remaining_life
 
-from ._process import end_with_parent, limit_blas_threads
+from ._process import limit_blas_threads
 from .dropper import ChainSettings
 from .dropper_line import AMBIENT_SIDEWAYS_M, LINE_SETTINGS, ambient_sideways_states, simulate_line, spliced_history
-from .dynamics import CatenaryResult, SimulationSettings, simulate
+from .dynamics import CatenaryResult, SimulationSettings, cached_model, simulate
 from .en50318 import evaluate
 from .line import Line, require, require_finite, require_non_negative, require_positive
 from .pantograph import Train
@@ -227,6 +229,11 @@ class Assessment:
                 )
         run_in, run_out = edge_spans(self)
         require(run_in + run_out < n, "run_out_spans", f"run-in and run-out leave no span of the {n} spans")
+        if self.in_service is not None and self.in_service.consumed_damage:
+            all_ids = line_dropper_ids(self.line)
+            assessed = {all_ids[i] for i in selected_droppers(self)}
+            for key, _ in self.in_service.consumed_damage:
+                require(key in assessed, "in_service.consumed_damage", f"no dropper {key!r} among those assessed")
 
     @property
     def passages_per_year(self) -> FloatArray:
@@ -263,19 +270,29 @@ STEADY_SPANS = RUN_IN_SPANS + RUN_OUT_SPANS + 1
 """A line of fewer spans has no span with steady loads (the summary warns)."""
 
 
+def line_dropper_ids(line: Line) -> tuple[str, ...]:
+    """The ids of every dropper of the line, span-major (the order of the droppers' indices)."""
+    per_span = len(line.dropper_positions_m)
+    return tuple(dropper_id(s, k) for s in range(1, line.n_spans + 1) for k in range(1, per_span + 1))
+
+
+def select_droppers(line: Line, ids: tuple[str, ...] | None, spans: tuple[int, int] | None) -> IntArray:
+    """Indices (into the line's droppers, span-major) of the droppers with the given ids in the
+    given spans (None: no restriction)."""
+    all_ids = line_dropper_ids(line)
+    span = np.arange(len(all_ids)) // len(line.dropper_positions_m) + 1
+    keep = np.ones(len(all_ids), dtype=bool)
+    if spans is not None:
+        keep &= (span >= spans[0]) & (span <= spans[1])
+    if ids is not None:
+        wanted = set(ids)
+        keep &= np.array([i in wanted for i in all_ids])
+    return np.flatnonzero(keep).astype(np.int64)
+
+
 def selected_droppers(a: Assessment) -> IntArray:
     """Indices (into the line's droppers, span-major) of the droppers the assessment asks for."""
-    per_span = len(a.line.dropper_positions_m)
-    n_all = a.line.n_spans * per_span
-    span = np.arange(n_all) // per_span + 1
-    k = np.arange(n_all) % per_span + 1
-    keep = np.ones(n_all, dtype=bool)
-    if a.dropper_spans is not None:
-        keep &= (span >= a.dropper_spans[0]) & (span <= a.dropper_spans[1])
-    if a.dropper_ids is not None:
-        wanted = set(a.dropper_ids)
-        keep &= np.array([dropper_id(int(s), int(kk)) in wanted for s, kk in zip(span, k, strict=True)])
-    return np.flatnonzero(keep).astype(np.int64)
+    return select_droppers(a.line, a.dropper_ids, a.dropper_spans)
 
 
 def analysis_section_m(a: Assessment) -> tuple[float, float]:
@@ -469,6 +486,11 @@ class Executor(Protocol):
     def submit(self, fn: Callable[..., Any], /, *args: Any) -> Any: ...
 
 
+def eligible_for_ranking(a: Assessment, edge: tuple[str, ...]) -> npt.NDArray[np.bool_]:
+    """Droppers that may be ranked among the critical ones, given each one's ``edge``."""
+    return np.array([a.include_edges_in_critical or not e for e in edge], dtype=bool)
+
+
 @dataclass(frozen=True, eq=False)
 class AssessmentResult:
     """Everything an assessment finds (SI units; per dropper: axis 0 in the order of ``index``)."""
@@ -490,12 +512,17 @@ class AssessmentResult:
     """members[t][k]."""
 
     @property
+    def eligible(self) -> npt.NDArray[np.bool_]:
+        """Which droppers may be ranked: not in the run-in or run-out spans, unless the
+        assessment includes those."""
+        return eligible_for_ranking(self.assessment, self.edge)
+
+    @property
     def critical(self) -> IntArray:
-        """Positions (into the selected droppers) ranked by expected damage per year, the run-in
-        and run-out droppers left out unless the assessment includes them."""
-        ok = np.array([self.assessment.include_edges_in_critical or not e for e in self.edge])
+        """Positions (into the selected droppers) of the eligible ones, ranked by expected
+        damage per year."""
         order = np.argsort(-self.lives.damage_per_year, kind="stable")
-        return order[ok[order]]
+        return order[self.eligible[order]]
 
     def member_damage(self) -> FloatArray:
         """(types, members, droppers, 2) damage per passage."""
@@ -520,6 +547,12 @@ class AssessmentResult:
         return out
 
 
+def member_pool(workers: int) -> ProcessPoolExecutor:
+    """A local pool for members: spawned processes (a fork of a threaded parent is unsafe) on
+    one BLAS thread each, which end with the process that made them."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=limit_blas_threads)
+
+
 def assess(
     a: Assessment,
     executor: Executor | None = None,
@@ -542,13 +575,7 @@ def assess(
     results: dict[tuple[int, int], Member] = {}
     own_pool = None
     if executor is None and workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-        from multiprocessing import get_context
-
-        own_pool = ProcessPoolExecutor(
-            max_workers=workers, mp_context=get_context("spawn"), initializer=limit_blas_threads
-        )
-        executor = own_pool
+        own_pool = executor = member_pool(workers)
     try:
         if executor is None:
             for i, (t, m) in enumerate(tasks):
@@ -572,10 +599,9 @@ def summarise(a: Assessment, members: list[list[Member]]) -> AssessmentResult:
     line = a.line
     per_span = len(line.dropper_positions_m)
     span = (idx // per_span + 1).astype(np.int64)
-    k = idx % per_span + 1
     run_in, run_out = edge_spans(a)
     edge = tuple("run-in" if s <= run_in else "run-out" if s > line.n_spans - run_out else "" for s in span.tolist())
-    eligible = np.array([a.include_edges_in_critical or not e for e in edge])
+    eligible = eligible_for_ranking(a, edge)
     damage = np.array([[m.damage for m in row] for row in members])
     lives = ensemble_lives(
         damage,
@@ -585,13 +611,11 @@ def summarise(a: Assessment, members: list[list[Member]]) -> AssessmentResult:
         eligible=eligible,
         seed=a.ensemble.seed,
     )
-    ids = tuple(dropper_id(int(s), int(kk)) for s, kk in zip(span, k, strict=True))
+    all_ids = line_dropper_ids(line)
+    ids = tuple(all_ids[i] for i in idx)
     remaining = None
     if a.in_service is not None:
-        given = dict(a.in_service.consumed_damage)
-        unknown = sorted(set(given) - set(ids))
-        if unknown:
-            raise ValueError(f"in_service.consumed_damage: no dropper {unknown[0]!r} among those assessed")
+        given = dict(a.in_service.consumed_damage)  # every id among those assessed (Assessment)
         consumed = np.array([given.get(i, math.nan) for i in ids])
         remaining = remaining_life(
             lives.damage_per_year,
@@ -600,13 +624,9 @@ def summarise(a: Assessment, members: list[list[Member]]) -> AssessmentResult:
             safety_factor_life=a.fatigue.safety_factor_life,
             reference_year=a.in_service.reference_year,
         )
-    from .fe import build_mesh  # the droppers' positions and the lengths of the model
-
-    mesh = build_mesh(line, a.settings.element_length_m)
+    model = cached_model(line, a.settings.element_length_m)  # the droppers' positions and lengths
+    mesh = model.mesh
     in_line = np.flatnonzero(mesh.dropper_in_line)
-    from .dynamics import cached_model
-
-    model = cached_model(line, a.settings.element_length_m)
     return AssessmentResult(
         assessment=a,
         index=idx,
@@ -636,10 +656,12 @@ __all__ = [
     "default_speed_sigma_m_s",
     "dropper_id",
     "edge_spans",
-    "end_with_parent",
     "limit_blas_threads",
+    "line_dropper_ids",
     "member_draws",
+    "member_pool",
     "run_member",
+    "select_droppers",
     "selected_droppers",
     "summarise",
 ]

@@ -214,30 +214,16 @@ def backward_update(
     c30, c31, c32, c33 = c[3, 0], c[3, 1], c[3, 2], c[3, 3]
     c40, c41, c42, c43 = c[4, 0], c[4, 1], c[4, 2], c[4, 3]
     o1, o2, o3, o4, o5 = nxt[1], nxt[2], nxt[3], nxt[4], nxt[5]
-    tail = m - 5 if m > 5 else 0
-    for i in range(m - 1, tail - 1, -1):
-        s = y[i] * scale[i]
-        for r in range(m - 1 - i):
-            s -= vu[r, i] * y[i + 1 + r]
-        y[i] = s
     u0, u1, u2, u3, u4 = vu[0], vu[1], vu[2], vu[3], vu[4]
-    t1 = t2 = t3 = t4 = t5 = 0.0  # y[i + 1 .. i + 5] in registers (as in the forward pass)
-    if tail > 0:
-        t1, t2, t3, t4, t5 = y[tail], y[tail + 1], y[tail + 2], y[tail + 3], y[tail + 4]
-    for i in range(tail - 1, -1, -1):
+    # y[i + 1 .. i + 5] in registers (as in the forward pass); beyond the m rows they are 0,
+    # so the last rows need no loop of their own
+    t1 = t2 = t3 = t4 = t5 = 0.0
+    for i in range(m - 1, -1, -1):
         s = (y[i] * scale[i] - (u4[i] * t5 + u3[i] * t4)) - (u2[i] * t3 + u1[i] * t2)
         s = s - u0[i] * t1
         y[i] = s
         t5, t4, t3, t2, t1 = t4, t3, t2, t1, s
         xn = s + gamma_k * pk[i]
-        x_, v_, a_ = xs[i], vs[i], acc[i]
-        o1[i] = c00 * xn + c01 * x_ + c02 * v_ + c03 * a_
-        o2[i] = c10 * xn + c11 * x_ + c12 * v_ + c13 * a_
-        o3[i] = c20 * xn + c21 * x_ + c22 * v_ + c23 * a_
-        o4[i] = c30 * xn + c31 * x_ + c32 * v_ + c33 * a_
-        o5[i] = c40 * xn + c41 * x_ + c42 * v_ + c43 * a_
-    for i in range(tail, m):
-        xn = y[i] + gamma_k * pk[i]
         x_, v_, a_ = xs[i], vs[i], acc[i]
         o1[i] = c00 * xn + c01 * x_ + c02 * v_ + c03 * a_
         o2[i] = c10 * xn + c11 * x_ + c12 * v_ + c13 * a_

@@ -141,10 +141,6 @@ class Chain:
         """Stress-free turning angle of every hinge (0 = top fitting), counter-clockwise."""
         self.node_arc_m = self.l0[:, None] * np.arange(n + 1)[None, :]
 
-    def subset(self, index: npt.ArrayLike) -> Chain:
-        """The chains ``index`` of this batch (same wire and segment count)."""
-        return Chain(self.length_m[np.asarray(index)], self.wire, self.n)
-
     # ---------------------------------------------------------------------------- time step
     def stable_time_step(self) -> FloatArray:
         return stable_time_step(

@@ -402,17 +402,17 @@ def simulate_line(
         side = np.asarray(sideways_m, dtype=float)
         require(side.shape == (idx.size, 2), "sideways_m", f"must have shape ({idx.size}, 2), got {side.shape}")
         require(bool(np.all(np.isfinite(side))), "sideways_m", "must be finite")
+    chain = Chain(catenary.dropper_length_m[idx], wire, settings.n_segments)
     if workers == 1 or idx.size == 1:
         runs = _simulate_batch(arrays, idx, wire, settings, (start, end), clamps, k_fem, progress, side)
     else:
-        cost = (end - start) / own_time_step(Chain(catenary.dropper_length_m[idx], wire, settings.n_segments), settings)
+        cost = (end - start) / own_time_step(chain, settings)
         batches = _split_batches(cost, min(workers, idx.size))
         parts = _run_batches(arrays, idx, batches, wire, settings, (start, end), clamps, k_fem, progress, side)
         runs = [None] * idx.size  # type: ignore[list-item]
         for batch, part in zip(batches, parts, strict=True):
             for k, run in zip(batch, part, strict=True):
                 runs[int(k)] = run
-    chain = Chain(catenary.dropper_length_m[idx], wire, settings.n_segments)
     note = (
         "clamps: the FEM record plus the wires' local compliance (clamp mass, 2 sqrt(T rho), T (1/a + 1/b))"
         if line is not None

@@ -293,14 +293,15 @@ class _Stepper:
             shape=(nf, nd),
         )
         s_mat = c_m * model.mass + c_c * model.damping + c_k * (model.stiffness + k_d * (a_mat @ a_mat.T))
-        self.band, _ = _upper_band(s_mat)
+        self.band, kd = _upper_band(s_mat)
+        if kd != BANDWIDTH:  # the compiled passes are written out for this band (and M's)
+            raise RuntimeError(f"the effective matrix has half-bandwidth {kd}, the stepper handles {BANDWIDTH}")
         factor, info = lapack.dpbtrf(self.band)
         self.factor = np.asfortranarray(factor)  # leading blocks [:, :m] are then contiguous
         if info != 0:
             raise RuntimeError(f"the effective matrix is not positive definite (dpbtrf info={info})")
         # S = U^T U = V^T D^2 V (U = D V, V unit upper): the compiled solve reads V by rows of
         # V^T and of V, and 1 / D^2, so that no division sits on the recurrence
-        kd = self.band.shape[0] - 1
         diag = factor[kd]
         self.v_upper = np.zeros((kd, nf))  # v_upper[r, i] = V[i, i + 1 + r]
         for d in range(1, kd + 1):

@@ -20,7 +20,8 @@ from models.assessment import (
     InService,
     TrainType,
     default_speed_sigma_m_s,
-    dropper_id,
+    line_dropper_ids,
+    select_droppers,
 )
 from models.dynamics import SimulationSettings
 from models.line import Line, SteadyArm, Wire
@@ -42,7 +43,6 @@ __all__ = [
     "SpecError",
     "assessment_from_request",
     "at",
-    "dropper_id",
     "fatigue_from_spec",
     "line_from_spec",
     "traffic_from_spec",
@@ -320,11 +320,7 @@ def assessment_from_request(req: AssessmentRequest) -> Assessment:
                     f"must satisfy 1 <= first <= last <= {line.n_spans}",
                 )
         if opts.droppers.ids is not None:
-            known = {
-                dropper_id(s, k)
-                for s in range(1, line.n_spans + 1)
-                for k in range(1, len(line.dropper_positions_m) + 1)
-            }
+            known = set(line_dropper_ids(line))
             for i, d in enumerate(opts.droppers.ids):
                 if d not in known:
                     raise SpecError(
@@ -339,6 +335,14 @@ def assessment_from_request(req: AssessmentRequest) -> Assessment:
     if req.in_service is not None:
         spec = req.in_service
         consumed = tuple((spec.consumed_damage or {}).items())
+        all_ids = line_dropper_ids(line)
+        assessed = {all_ids[i] for i in select_droppers(line, ids, spans)}
+        for key, _ in consumed:
+            if key not in assessed:
+                raise SpecError(
+                    ("in_service", "consumed_damage", key),
+                    f"no dropper {key!r} among those assessed (ids are 'span-k', e.g. '5-3', in options.droppers)",
+                )
         with at(("in_service",), lambda loc: loc if loc and loc[0] != "consumed_damage" else ("consumed_damage",)):
             in_service = InService(years=spec.years, consumed_damage=consumed, reference_year=spec.reference_year)
     with at((), _assessment_loc):
@@ -358,12 +362,6 @@ def assessment_from_request(req: AssessmentRequest) -> Assessment:
             include_edges_in_critical=opts.include_edges_in_critical,
             in_service=in_service,
         )
-    if in_service is not None:
-        per_span = len(line.dropper_positions_m)
-        known_ids = {dropper_id(s, k) for s in range(1, line.n_spans + 1) for k in range(1, per_span + 1)}
-        for key, _ in in_service.consumed_damage:
-            if key not in known_ids:
-                raise SpecError(("in_service", "consumed_damage", key), f"unknown dropper id {key!r}")
     return a
 
 

@@ -128,15 +128,16 @@ def outcome(r: AssessmentResult) -> Outcome:
     critical = [{k: rows[j][k] for k in CRITICAL_FIELDS} for j in r.critical[:5]]
     replace_first = None
     if r.remaining is not None:
-        eligible = [j for j in range(len(rows)) if a.include_edges_in_critical or not r.edge[j]]
-        order = sorted(eligible, key=lambda j: float(r.remaining.remaining_years[j]))  # type: ignore[union-attr]
+        eligible = np.flatnonzero(r.eligible)
+        order = eligible[np.argsort(r.remaining.remaining_years[eligible], kind="stable")]
         replace_first = [{k: rows[j][k] for k in CRITICAL_FIELDS} for j in order[:5]]
     run_in, run_out = edge_spans(a)
+    contact = r.contact_statistics()
     curve = a.fatigue.curve
     summary = {
         "critical_droppers": critical,
         "replace_first": replace_first,
-        "contact_force": r.contact_statistics(),
+        "contact_force": contact,
         "ensemble": {
             "members": a.ensemble.members,
             "seed": a.ensemble.seed,
@@ -155,7 +156,7 @@ def outcome(r: AssessmentResult) -> Outcome:
             ],
         },
         "edges": {"run_in_spans": run_in, "run_out_spans": run_out},
-        "warnings": _warnings(a, r, rows),
+        "warnings": _warnings(a, rows, contact),
         "curve": {
             "name": curve.name,
             "illustrative": curve.illustrative,
@@ -172,7 +173,7 @@ def outcome(r: AssessmentResult) -> Outcome:
     return Outcome(arrays=arrays, table=rows, summary=summary)
 
 
-def _warnings(a: Assessment, r: AssessmentResult, rows: list[dict[str, Any]]) -> list[str]:
+def _warnings(a: Assessment, rows: list[dict[str, Any]], contact: list[dict[str, Any]]) -> list[str]:
     out = []
     k = a.ensemble.members
     slack = [row for row in rows if row["slack_time_s"] > 0]
@@ -183,7 +184,7 @@ def _warnings(a: Assessment, r: AssessmentResult, rows: list[dict[str, Any]]) ->
             f"mean over {k} simulated passages per train type (life_years_p10/p90: the spread of single passages; "
             "damage_per_year_se and life_years_ci95: the confidence of the mean)"
         )
-    precise = [row for row in rows[:] if row["damage_per_year"] > 0]
+    precise = [row for row in rows if row["damage_per_year"] > 0]
     if precise:
         worst = max(precise, key=lambda row: row["damage_per_year_se"] / row["damage_per_year"])
         rel = worst["damage_per_year_se"] / worst["damage_per_year"]
@@ -208,7 +209,7 @@ def _warnings(a: Assessment, r: AssessmentResult, rows: list[dict[str, Any]]) ->
             "droppers in the run-in and run-out spans (edge in the table) see the model's start or end rather than "
             "the line and are left out of the critical list (options.include_edges_in_critical)"
         )
-    for c in r.contact_statistics():
+    for c in contact:
         if c["contact_loss_pct"] > 0:
             out.append(
                 f"{c['train_type']}, pantograph {c['pantograph']}: contact loss {c['contact_loss_pct']:.2f} % of the "

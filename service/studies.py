@@ -13,16 +13,15 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
-from models.assessment import AssessmentResult, run_member, summarise
+from models.assessment import AssessmentResult, member_pool, run_member, summarise
 
 from .convert import assessment_from_request
 from .schemas import AssessmentRequest, StudyRequest
@@ -63,11 +62,7 @@ class LocalExecutor:
     """The embedded default: a local pool of processes (``workers`` of them)."""
 
     def __init__(self, workers: int) -> None:
-        from models.assessment import limit_blas_threads
-
-        self.pool = ProcessPoolExecutor(
-            max_workers=workers, mp_context=get_context("spawn"), initializer=limit_blas_threads
-        )
+        self.pool = member_pool(workers)
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
         resolved = [a.result() if isinstance(a, Future) else a for a in args]

@@ -199,25 +199,30 @@ def test_stable_step_estimate_is_sharp_enough() -> None:
         assert finite == stable, factor
 
 
-def test_slack_chain_buckles_towards_its_rest_bow() -> None:
-    """A straight dropper pushed end to end bows sideways in the direction of its imperfection."""
+def close_the_ends(speed_m_s: float = 1.0, duration_s: float = 0.02) -> tuple[Chain, ChainKernel]:
+    """A taut 1 m dropper (30 segments) whose bottom end rises at ``speed_m_s`` for
+    ``duration_s``: it goes slack, buckles and swings (no drag impulses)."""
     length = 1.0
     chain = Chain([length], DropperWire(), 30)
     z0 = chain.equilibrium(0j, -1j * (length + 1e-3))
     dt = 0.9 * float(chain.stable_time_step().min())
     ker = ChainKernel(chain, dt)
     ker.set_state(z0)
-    speed = 1.0  # m/s closing, the bottom end rising
-    n_steps = int(0.02 / dt)
     z, u, du = ker.z[0], ker.u[0], ker.du[0]
     ker.forces()
-    for _ in range(n_steps):
+    for _ in range(int(duration_s / dt)):
         np.add(u[1:-1], du[1:-1], out=u[1:-1])
         np.add(z[1:-1], u[1:-1], out=z[1:-1])
-        z[-1] += 1j * speed * dt
-        u[-1] = 1j * speed * dt
+        z[-1] += 1j * speed_m_s * dt
+        u[-1] = 1j * speed_m_s * dt
         ker.forces()
-    mid = z[15].real
+    return chain, ker
+
+
+def test_slack_chain_buckles_towards_its_rest_bow() -> None:
+    """A straight dropper pushed end to end bows sideways in the direction of its imperfection."""
+    _, ker = close_the_ends(speed_m_s=1.0, duration_s=0.02)
+    mid = ker.z[0, 15].real
     assert math.isfinite(mid)
     assert mid > 0.005  # towards +x (the bow side): about 10 mm after 20 mm of closing in 20 ms
 
@@ -235,20 +240,7 @@ def test_small_chains_work(n: int) -> None:
 def test_incremental_hinge_angles_stay_within_round_off_of_atan2() -> None:
     """The stepping tracks each hinge angle by increments; after 20 ms of buckling and swinging
     they equal the angles taken afresh from the positions (atan2) to round-off."""
-    length = 1.0
-    chain = Chain([length], DropperWire(), 30)
-    z0 = chain.equilibrium(0j, -1j * (length + 1e-3))
-    dt = 0.9 * float(chain.stable_time_step().min())
-    ker = ChainKernel(chain, dt)
-    ker.set_state(z0)
-    z, u, du = ker.z[0], ker.u[0], ker.du[0]
-    ker.forces()
-    for _ in range(int(0.02 / dt)):
-        np.add(u[1:-1], du[1:-1], out=u[1:-1])
-        np.add(z[1:-1], u[1:-1], out=z[1:-1])
-        z[-1] += 1j * dt  # closing at 1 m/s: the chain buckles and swings
-        u[-1] = 1j * dt
-        ker.forces()
+    chain, ker = close_the_ends(speed_m_s=1.0, duration_s=0.02)
     fresh = chain.segment_state(ker.z)["turn_rad"]
     assert np.abs(fresh).max() > 0.05  # it did bend
     np.testing.assert_allclose(ker.angles_rad(), fresh, rtol=0, atol=1e-13)

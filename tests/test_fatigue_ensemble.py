@@ -131,8 +131,7 @@ def test_control_variates_take_the_inputs_share_out_of_the_error_but_keep_the_me
     noise = 0.2 * rng.standard_normal((trials, k))
     y = 1.0 + 0.8 * xi + noise  # true mean 1, 94 % of the variance follows xi
     plain = y.mean(axis=1)
-    est = np.array([mean_and_se(y[i][:, None], xi[i][:, None])[0][0] for i in range(trials)])
-    se = np.array([mean_and_se(y[i][:, None], xi[i][:, None])[1][0] for i in range(trials)])
+    est, se = np.array([[v[0] for v in mean_and_se(y[i][:, None], xi[i][:, None])] for i in range(trials)]).T
     assert est.mean() == pytest.approx(1.0, abs=3 * est.std() / np.sqrt(trials))
     assert est.std() < 0.3 * plain.std()  # the error shrinks by far
     assert np.median(se) == pytest.approx(est.std(), rel=0.1)  # and the standard error says so

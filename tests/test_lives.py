@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 
 import numpy as np
 import pytest
@@ -19,8 +17,8 @@ from models.assessment import (
     TrainType,
     assess,
     edge_spans,
-    limit_blas_threads,
     member_draws,
+    member_pool,
     run_member,
 )
 from models.pantograph import Train
@@ -90,7 +88,7 @@ def test_the_same_assessment_gives_identical_results_however_the_members_run(mix
     serial = assess(a)
     np.testing.assert_array_equal(serial.member_damage(), mix.member_damage())
     np.testing.assert_array_equal(serial.lives.prob_top, mix.lives.prob_top)
-    with ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=limit_blas_threads) as pool:
+    with member_pool(1) as pool:
         one = assess(a, executor=pool)
     np.testing.assert_array_equal(one.member_damage(), mix.member_damage())
 
@@ -155,6 +153,10 @@ def test_remaining_life_and_the_edges() -> None:
         ({"run_in_spans": 4}, "run_in_spans"),
         ({"run_in_spans": 2, "run_out_spans": 2}, "run_out_spans"),
         ({"days_per_year": 400.0}, "days_per_year"),
+        (  # a dropper of the line that is not assessed: said at once, not after the members ran
+            {"dropper_spans": (2, 3), "in_service": InService(years=1.0, consumed_damage=(("1-1", 0.1),))},
+            "in_service.consumed_damage",
+        ),
     ],
 )
 def test_bad_assessments_name_the_field(change: dict[str, object], field: str) -> None:

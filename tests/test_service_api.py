@@ -199,6 +199,10 @@ BAD_ASSESSMENTS += [
     (body(in_service={"years": -1}), ["in_service", "years"]),
     (body(in_service={"consumed_damage": {"99-1": 0.1}}), ["in_service", "consumed_damage", "99-1"]),
     (body(in_service={"consumed_damage": {"5-1": -0.1}}), ["in_service", "consumed_damage", "5-1"]),
+    (  # on the line but not assessed: told now, not at the end of the run
+        body(options={"droppers": {"spans": [5, 5]}}, in_service={"consumed_damage": {"3-1": 0.1}}),
+        ["in_service", "consumed_damage", "3-1"],
+    ),
 ]
 
 
@@ -317,8 +321,6 @@ def test_bad_fatigue_requests_answer_422_naming_the_field(
 
 def test_bending_from_coarse_chains_is_flagged() -> None:
     """Stress curves use the end moments, whose cycles need about 120 segments (docs/dropper.md)."""
-    from types import SimpleNamespace
-
     from service.convert import assessment_from_request
     from service.pipeline import _warnings
     from service.schemas import EXAMPLE_ASSESSMENT, AssessmentRequest
@@ -326,7 +328,7 @@ def test_bending_from_coarse_chains_is_flagged() -> None:
     def warnings_for(fatigue: dict[str, Any], segments: int) -> list[str]:
         body = {**EXAMPLE_ASSESSMENT, "fatigue": fatigue, "options": {"dropper_segments": segments}}
         a = assessment_from_request(AssessmentRequest.model_validate(body))
-        return _warnings(a, SimpleNamespace(contact_statistics=lambda: []), [])  # type: ignore[arg-type]
+        return _warnings(a, rows=[], contact=[])
 
     stress = {"curve": "illustrative-dropper-wire-stress-k5"}
     assert any("bending damage is underestimated" in w for w in warnings_for(stress, 30))
