@@ -79,6 +79,14 @@ class JobRecord:
         )
 
 
+class QueueFull(Exception):
+    """The queue holds its limit of jobs."""
+
+    def __init__(self, queued: int) -> None:
+        super().__init__(f"{queued} jobs queued")
+        self.queued = queued
+
+
 class JobStore:
     def __init__(self, data_dir: Path) -> None:
         self.data_dir = Path(data_dir)
@@ -104,15 +112,24 @@ class JobStore:
 
     # --- submission ---------------------------------------------------------------------------
 
-    def submit(self, job_id: str, kind: str, request_json: str, request_hash: str) -> tuple[JobRecord, bool]:
+    def submit(
+        self, job_id: str, kind: str, request_json: str, request_hash: str, max_queued: int | None = None
+    ) -> tuple[JobRecord, bool]:
         """Queue a job, or return the existing one for the same request (True if newly queued).
 
-        A failed or cancelled job submitted again is queued again under the same id.
+        A failed or cancelled job submitted again is queued again under the same id. With
+        ``max_queued``, a job that would be queued beyond that many raises :class:`QueueFull`;
+        the count and the insert are one transaction, so concurrent submissions cannot pass it.
         """
         now = time.time()
         with self._connect() as con:
             con.execute("BEGIN IMMEDIATE")
             row = con.execute("SELECT * FROM jobs WHERE request_hash = ?", (request_hash,)).fetchone()
+            if max_queued is not None and (row is None or row["status"] in ("failed", "cancelled")):
+                queued = con.execute("SELECT COUNT(*) FROM jobs WHERE status = 'queued'").fetchone()[0]
+                if queued >= max_queued:
+                    con.execute("ROLLBACK")
+                    raise QueueFull(int(queued))
             if row is None:
                 con.execute(
                     "INSERT INTO jobs (id, kind, request_hash, request_json, status, created_at) "

@@ -12,7 +12,7 @@ from pydantic import BaseModel
 
 from ..runner import JobRunner
 from ..settings import Settings
-from ..store import JobRecord, JobStore
+from ..store import JobRecord, JobStore, QueueFull
 
 
 def status_fields(job: JobRecord) -> dict[str, Any]:
@@ -47,14 +47,14 @@ def submit(
 ) -> JobRecord:
     """Queue the request (or return its existing job); 429 with Retry-After when the queue is full."""
     text, digest = canonical(req, kind)
-    existing = store.find(digest)
-    if (existing is None or existing.status in ("failed", "cancelled")) and store.count("queued") >= settings.max_queue:
+    try:
+        job, _ = store.submit(f"{kind[0]}{digest[:23]}", kind, text, digest, max_queued=settings.max_queue)
+    except QueueFull:
         raise HTTPException(
             429,
             detail=f"the queue is full ({settings.max_queue} jobs, DROPPERLIFE_MAX_QUEUE); retry later",
             headers={"Retry-After": "30"},
-        )
-    job, _ = store.submit(f"{kind[0]}{digest[:23]}", kind, text, digest)
+        ) from None
     runner.notify()
     response.headers["Location"] = f"{base_path}/{job.id}"
     return job
