@@ -189,6 +189,10 @@ class InService:
             require_finite(self.reference_year, "reference_year")
 
 
+MIN_PASSAGES_PER_YEAR = 1e-6
+"""Least traffic an assessment accepts (lives are reported in years: 1/yr -> 1e6 yr per passage)."""
+
+
 @dataclass(frozen=True)
 class Assessment:
     """A whole assessment: the line, its traffic, the fatigue model, numerics and options."""
@@ -219,6 +223,19 @@ class Assessment:
             require(name not in names[:i], f"traffic[{i}].name", f"duplicate train type name {name!r}")
         require_positive(self.days_per_year, "days_per_year")
         require(self.days_per_year <= 366, "days_per_year", "must be <= 366")
+        for i, t in enumerate(self.traffic):
+            passages = t.trains_per_day * self.days_per_year
+            require(
+                math.isfinite(passages) and passages >= MIN_PASSAGES_PER_YEAR,
+                f"traffic[{i}].trains_per_day",
+                f"{t.trains_per_day:g} trains a day x {self.days_per_year:g} days = {passages:g} passages a year; "
+                f"an assessment needs at least {MIN_PASSAGES_PER_YEAR:g} (one train in a million years)",
+            )
+        require(
+            len(self.line.dropper_positions_m) >= 1,
+            "line.dropper_positions_m",
+            "an assessment needs at least one dropper in each span",
+        )
         n = self.line.n_spans
         for name, value in (("run_in_spans", self.run_in_spans), ("run_out_spans", self.run_out_spans)):
             if value is not None:

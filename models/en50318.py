@@ -99,10 +99,12 @@ def evaluate(
     force = result.contact_force_n[pantograph]
     on = ~np.isnan(force)
     pos = result.pantograph_position_m[pantograph]
+    ran = pos[on]
+    step_m = float(np.max(np.diff(pos))) if pos.size > 1 else 0.0  # the section's ends within one sample
     require(
-        bool(np.any(on & (pos <= start))) and bool(np.any(on & (pos >= end))),
+        ran.size > 0 and ran.min() <= start + step_m and ran.max() >= end - step_m,
         "section_m",
-        "the pantograph must run over the whole section",
+        f"the pantograph must run over the whole section {start:g}..{end:g} m",
     )
     raw = force[on]
     filtered = ideal_lowpass(raw - raw.mean(), result.time_step_s, cutoff_hz) + raw.mean()

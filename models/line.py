@@ -24,11 +24,21 @@ def require(condition: bool, name: str, reason: str) -> None:
 
 
 def require_finite(value: float, name: str) -> None:
+    """A real number (``True`` is not one, nor is ``"1"``) that is finite."""
     require(
-        isinstance(value, int | float) and math.isfinite(value),
+        isinstance(value, int | float | np.integer | np.floating)
+        and not isinstance(value, bool)
+        and math.isfinite(value),
         name,
         f"must be a finite number, got {value!r}",
     )
+
+
+def require_at_most(
+    value: float, maximum: float, name: str, why: str = "beyond any built catenary; check the units"
+) -> None:
+    """Raise ``ValueError("<name>: must be <= maximum ... (why)")`` above the plausible range."""
+    require(value <= maximum, name, f"must be <= {maximum:g}, got {value!r} ({why})")
 
 
 def require_positive(value: float, name: str) -> None:
@@ -41,6 +51,27 @@ def require_non_negative(value: float, name: str) -> None:
     require(value >= 0, name, f"must be >= 0, got {value!r}")
 
 
+# Upper bounds of the line's parameters: each at least ten times beyond any catenary built
+# (heaviest wires ~40 kN, ~2 kg/m, EI ~200 N m^2; spans <= 80 m; system heights 1-2 m; a 1 m
+# bronze dropper of 10 mm^2 has EA/L ~ 1e6 N/m). Not tuned to any case: they keep the
+# arithmetic far from overflow and reject values whose units are wrong.
+MAX_TENSION_N = 1.0e6
+MAX_MASS_PER_LENGTH_KG_M = 100.0
+MAX_BENDING_STIFFNESS_NM2 = 1.0e6
+MAX_SPAN_LENGTH_M = 1000.0
+MAX_SYSTEM_HEIGHT_M = 20.0
+MAX_DROPPER_STIFFNESS_N_M = 1.0e8
+MAX_POINT_MASS_KG = 1000.0
+MAX_SUPPORT_STIFFNESS_N_M = 1.0e12
+MIN_DROPPER_GAP_M = 0.05
+"""Least distance of a dropper from a support or another dropper: a clamp is ~5 cm long."""
+MAX_RAYLEIGH_ALPHA_1_S = 2.0 * math.tau * 20.0
+"""alpha >= 2 omega makes every mode up to 20 Hz (EN 50318's band) at least critically damped."""
+MAX_RAYLEIGH_BETA_S = 2.0 / (math.tau * 0.5)
+"""beta >= 2 / omega makes every mode from 0.5 Hz up at least critically damped."""
+OVERDAMPED = "beyond it the wire modes of EN 50318's 0.5-20 Hz band are overdamped"
+
+
 @dataclass(frozen=True)
 class Wire:
     """A tensioned wire modelled as an Euler-Bernoulli beam under axial tension."""
@@ -51,8 +82,11 @@ class Wire:
 
     def __post_init__(self) -> None:
         require_positive(self.tension_n, "tension_n")
+        require_at_most(self.tension_n, MAX_TENSION_N, "tension_n")
         require_positive(self.mass_per_length_kg_m, "mass_per_length_kg_m")
+        require_at_most(self.mass_per_length_kg_m, MAX_MASS_PER_LENGTH_KG_M, "mass_per_length_kg_m")
         require_non_negative(self.bending_stiffness_nm2, "bending_stiffness_nm2")
+        require_at_most(self.bending_stiffness_nm2, MAX_BENDING_STIFFNESS_NM2, "bending_stiffness_nm2")
 
     @property
     def wave_speed_m_s(self) -> float:
@@ -75,7 +109,9 @@ class SteadyArm:
 
     def __post_init__(self) -> None:
         require_non_negative(self.mass_kg, "steady_arm.mass_kg")
+        require_at_most(self.mass_kg, MAX_POINT_MASS_KG, "steady_arm.mass_kg")
         require_non_negative(self.vertical_stiffness_n_m, "steady_arm.vertical_stiffness_n_m")
+        require_at_most(self.vertical_stiffness_n_m, MAX_SUPPORT_STIFFNESS_N_M, "steady_arm.vertical_stiffness_n_m")
 
 
 EndCondition = Literal["pinned", "absorbing"]
@@ -121,22 +157,26 @@ class Line:
         )
         require(self.n_spans >= 1, "n_spans", f"must be >= 1, got {self.n_spans}")
         require_positive(self.span_length_m, "span_length_m")
+        require_at_most(self.span_length_m, MAX_SPAN_LENGTH_M, "span_length_m")
+        for i, p in enumerate(self.dropper_positions_m):
+            require_finite(p, f"dropper_positions_m[{i}]")
         positions = tuple(float(p) for p in self.dropper_positions_m)
         object.__setattr__(self, "dropper_positions_m", positions)
+        gap = MIN_DROPPER_GAP_M
         for i, p in enumerate(positions):
-            require_finite(p, f"dropper_positions_m[{i}]")
             require(
-                0.0 < p < self.span_length_m,
+                gap <= p <= self.span_length_m - gap,
                 f"dropper_positions_m[{i}]",
-                f"{p} m lies outside its span (0, {self.span_length_m}) m",
+                f"{p:g} m is outside its span or closer than {gap:g} m to a support (span 0..{self.span_length_m:g} m)",
             )
         for i in range(1, len(positions)):
             require(
-                positions[i] > positions[i - 1],
+                positions[i] >= positions[i - 1] + gap,
                 f"dropper_positions_m[{i}]",
-                "positions must be strictly increasing along the span",
+                f"positions must increase along the span by at least {gap:g} m (a clamp's length)",
             )
         require_positive(self.system_height_m, "system_height_m")
+        require_at_most(self.system_height_m, MAX_SYSTEM_HEIGHT_M, "system_height_m")
         require_finite(self.contact_wire_presag_m, "contact_wire_presag_m")
         require(
             0.0 <= self.contact_wire_presag_m < self.system_height_m,
@@ -144,10 +184,13 @@ class Line:
             f"must be in [0, system_height_m), got {self.contact_wire_presag_m}",
         )
         require_positive(self.dropper_stiffness_n_m, "dropper_stiffness_n_m")
-        require_non_negative(self.dropper_clamp_mass_mw_kg, "dropper_clamp_mass_mw_kg")
-        require_non_negative(self.dropper_clamp_mass_cw_kg, "dropper_clamp_mass_cw_kg")
+        require_at_most(self.dropper_stiffness_n_m, MAX_DROPPER_STIFFNESS_N_M, "dropper_stiffness_n_m")
+        for name in ("dropper_clamp_mass_mw_kg", "dropper_clamp_mass_cw_kg"):
+            require_non_negative(getattr(self, name), name)
+            require_at_most(getattr(self, name), MAX_POINT_MASS_KG, name)
         if self.mw_support_stiffness_n_m is not None:
             require_positive(self.mw_support_stiffness_n_m, "mw_support_stiffness_n_m")
+            require_at_most(self.mw_support_stiffness_n_m, MAX_SUPPORT_STIFFNESS_N_M, "mw_support_stiffness_n_m")
         require(
             isinstance(self.anchor_spans, int) and self.anchor_spans >= 0,
             "anchor_spans",
@@ -159,7 +202,9 @@ class Line:
             f"must be 'pinned' or 'absorbing', got {self.end_condition!r}",
         )
         require_non_negative(self.rayleigh_alpha_1_s, "rayleigh_alpha_1_s")
+        require_at_most(self.rayleigh_alpha_1_s, MAX_RAYLEIGH_ALPHA_1_S, "rayleigh_alpha_1_s", OVERDAMPED)
         require_non_negative(self.rayleigh_beta_s, "rayleigh_beta_s")
+        require_at_most(self.rayleigh_beta_s, MAX_RAYLEIGH_BETA_S, "rayleigh_beta_s", OVERDAMPED)
 
     @property
     def length_m(self) -> float:

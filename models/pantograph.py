@@ -19,7 +19,17 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from .line import require, require_finite, require_non_negative, require_positive
+from .line import require, require_at_most, require_finite, require_non_negative, require_positive
+
+# Upper bounds, each far beyond any pantograph built (heads and frames of 5-20 kg, springs of
+# 1e3-1e5 N/m, static forces of 50-150 N, EN 50367's mean force ~ 200 N at 320 km/h): they reject
+# wrong units and keep the arithmetic far from overflow; no case is tuned by them.
+MAX_MASS_KG = 1000.0
+MAX_STIFFNESS_N_M = 1.0e8
+MAX_DAMPING_N_S_M = 1.0e6
+MAX_UPLIFT_N = 1000.0
+"""Largest static force, aerodynamic term or mean uplift (static + aerodynamic) at the speed."""
+PLAUSIBLE = "beyond any pantograph built; check the units"
 
 
 @dataclass(frozen=True)
@@ -55,8 +65,10 @@ class Pantograph:
         )
         for i, m in enumerate(self.masses_kg):
             require_positive(m, f"masses_kg[{i}]")
+            require_at_most(m, MAX_MASS_KG, f"masses_kg[{i}]", PLAUSIBLE)
         for i, k in enumerate(self.stiffnesses_n_m):
             require_non_negative(k, f"stiffnesses_n_m[{i}]")
+            require_at_most(k, MAX_STIFFNESS_N_M, f"stiffnesses_n_m[{i}]", PLAUSIBLE)
         for i in range(n - 1):
             require(
                 self.stiffnesses_n_m[i] > 0,
@@ -65,9 +77,15 @@ class Pantograph:
             )
         for i, c in enumerate(self.dampings_n_s_m):
             require_non_negative(c, f"dampings_n_s_m[{i}]")
+            require_at_most(c, MAX_DAMPING_N_S_M, f"dampings_n_s_m[{i}]", PLAUSIBLE)
         require_positive(self.static_force_n, "static_force_n")
+        require_at_most(self.static_force_n, MAX_UPLIFT_N, "static_force_n", PLAUSIBLE)
         require_finite(self.aero_a_n, "aero_a_n")
+        require_at_most(abs(self.aero_a_n), MAX_UPLIFT_N, "aero_a_n", PLAUSIBLE + " (in magnitude)")
         require_finite(self.aero_b_n_s2_m2, "aero_b_n_s2_m2")
+        require_at_most(
+            abs(self.aero_b_n_s2_m2), MAX_UPLIFT_N / 100.0**2, "aero_b_n_s2_m2", PLAUSIBLE + " (in magnitude)"
+        )
 
     @property
     def n_masses(self) -> int:
@@ -133,6 +151,15 @@ class Train:
                 offsets[i] > offsets[i - 1],
                 f"pantograph_offsets_m[{i}]",
                 "offsets must be strictly increasing (pantographs listed front to back)",
+            )
+
+        for i, p in enumerate(self.pantographs):
+            uplift = p.uplift_force_n(self.speed_m_s)
+            require(
+                0.0 < uplift <= MAX_UPLIFT_N,
+                f"pantographs[{i}]",
+                f"the mean uplift at {self.speed_m_s * 3.6:.0f} km/h, static + a + b v^2 = {uplift:.1f} N, must be "
+                f"in (0, {MAX_UPLIFT_N:g}] N (no pantograph pushes that hard or pulls down)",
             )
 
     @classmethod

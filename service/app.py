@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
-import json
 import logging
-import time
-from collections.abc import AsyncIterator, Awaitable, Callable
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request, Response
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from . import __version__
 from .convert import SpecError
+from .middleware import RequestContext, body_too_large_message, error_body, internal_error, json_line
 from .routers import assessments, fatigue, health, presets, studies
 from .runner import JobRunner
 from .settings import Settings, get_settings
@@ -42,10 +43,6 @@ train speed (`speed_kmh`) and the section area (`area_mm2`). The preset S-N curv
 """
 
 
-def _json_line(**fields: object) -> str:
-    return json.dumps(fields, separators=(",", ":"), default=str)
-
-
 def create_app(settings: Settings | None = None, *, start_runner: bool = True) -> FastAPI:
     """Build the app; ``start_runner=False`` gives an app without workers (for tests)."""
     settings = settings or get_settings()
@@ -56,11 +53,11 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if start_runner:
             runner.start()
-        log.info(_json_line(event="startup", data_dir=str(settings.data_dir), workers=settings.workers))
+        log.info(json_line(event="startup", data_dir=str(settings.data_dir), workers=settings.workers))
         yield
         if start_runner:
             runner.stop()
-        log.info(_json_line(event="shutdown"))
+        log.info(json_line(event="shutdown"))
 
     app = FastAPI(
         title="dropperlife",
@@ -89,36 +86,17 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
         ]
         return JSONResponse(status_code=422, content={"detail": detail})
 
-    @app.middleware("http")
-    async def limits_and_logging(request: Request, call_next: Callable[[Request], Awaitable[Response]]) -> Response:
-        t0 = time.perf_counter()
-        length = request.headers.get("content-length")
-        if length is not None and (not length.isdigit() or int(length) > settings.max_request_bytes):
-            response: Response = JSONResponse(
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
+        if exc.status_code == 413:
+            return JSONResponse(
                 status_code=413,
-                content={
-                    "detail": [
-                        {
-                            "loc": ["body"],
-                            "msg": f"request body larger than the limit of {settings.max_request_bytes} bytes "
-                            "(setting DROPPERLIFE_MAX_REQUEST_BYTES)",
-                            "type": "limit_exceeded",
-                        }
-                    ]
-                },
+                content=error_body(["body"], body_too_large_message(settings.max_request_bytes), "limit_exceeded"),
             )
-        else:
-            response = await call_next(request)
-        log.info(
-            _json_line(
-                event="request",
-                method=request.method,
-                path=request.url.path,
-                status=response.status_code,
-                ms=round(1000 * (time.perf_counter() - t0), 1),
-            )
-        )
-        return response
+        return await http_exception_handler(request, exc)
+
+    app.add_exception_handler(Exception, internal_error)
+    app.add_middleware(RequestContext, max_body_bytes=settings.max_request_bytes)
 
     app.include_router(assessments.router)
     app.include_router(studies.router)

@@ -12,6 +12,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
+import numpy as np
+
 from fatigue import MeanStressCorrection, Section, SNCurve, Traffic, preset_curve
 from models.assessment import (
     Assessment,
@@ -23,6 +25,7 @@ from models.assessment import (
     line_dropper_ids,
     select_droppers,
 )
+from models.catenary import build_model
 from models.dynamics import SimulationSettings
 from models.line import Line, SteadyArm, Wire
 from models.pantograph import Pantograph, Train
@@ -43,6 +46,7 @@ __all__ = [
     "SpecError",
     "assessment_from_request",
     "at",
+    "check_statics",
     "fatigue_from_spec",
     "line_from_spec",
     "traffic_from_spec",
@@ -79,18 +83,17 @@ class LimitError(SpecError):
         super().__init__(loc, msg, kind="limit_exceeded")
 
 
-_FIELD = re.compile(r"^(?P<field>[A-Za-z_][\w.]*)(?:\[(?P<index>\d+)\])?: (?P<reason>.*)$", re.S)
+_FIELD = re.compile(r"^(?P<field>[A-Za-z_]\w*(?:\[\d+\]|\.[A-Za-z_]\w*)*): (?P<reason>.*)$", re.S)
+_PART = re.compile(r"[A-Za-z_]\w*|\[\d+\]")
 
 
 def split_message(message: str) -> tuple[Loc, str]:
-    """``"dropper_positions_m[1]: outside"`` -> (("dropper_positions_m", 1), "outside")."""
+    """``"traffic[1].trains_per_day: too few"`` -> (("traffic", 1, "trains_per_day"), "too few")."""
     m = _FIELD.match(message)
     if not m:
         return (), message
-    loc: list[str | int] = list(m["field"].split("."))
-    if m["index"] is not None:
-        loc.append(int(m["index"]))
-    return tuple(loc), m["reason"]
+    loc = tuple(int(p[1:-1]) if p.startswith("[") else p for p in _PART.findall(m["field"]))
+    return loc, m["reason"]
 
 
 @contextmanager
@@ -105,6 +108,20 @@ def at(prefix: Loc, rename: Callable[[Loc], Loc] | None = None) -> Iterator[None
         if rename is not None:
             loc = rename(loc)
         raise SpecError((*prefix, *loc), reason) from exc
+
+
+def check_statics(line: Line, element_length_m: float) -> None:
+    """The line's static state (dropper lengths, slack set), solved at submission: a line that
+    has none is a 422 at ``line``, not a failed job."""
+    with at(("line",)):
+        try:
+            model = build_model(line, element_length_m)
+        except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            raise SpecError(
+                ("line",), f"no static state of this line could be found ({exc}); check its wires, heights and droppers"
+            ) from exc
+        if not np.all(np.isfinite(model.static.displacement_m)):
+            raise SpecError(("line",), "the static state of this line is not finite; check its wires and heights")
 
 
 # --- line -----------------------------------------------------------------------------------
@@ -345,7 +362,16 @@ def assessment_from_request(req: AssessmentRequest) -> Assessment:
                 )
         with at(("in_service",), lambda loc: loc if loc and loc[0] != "consumed_damage" else ("consumed_damage",)):
             in_service = InService(years=spec.years, consumed_damage=consumed, reference_year=spec.reference_year)
-    with at((), _assessment_loc):
+    one_train = req.train is not None
+
+    def assessment_loc(loc: Loc) -> Loc:
+        out = _assessment_loc(loc)
+        if one_train and out[:3] == ("traffic", "types", 0):  # the one train is the mix's only type
+            rest = out[3:]
+            return rest if rest[:1] == ("train",) else ("traffic", *rest)
+        return out
+
+    with at((), assessment_loc):
         a = Assessment(
             line=line,
             traffic=types,

@@ -23,6 +23,8 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .store import JobStore
 
 log = logging.getLogger("dropperlife.jobs")
@@ -93,6 +95,18 @@ def _handlers() -> dict[str, Callable[..., dict[str, Any]]]:
     return {"assessment": pipeline.run_assessment_job, "study": studies.run_study_job}
 
 
+def failure_message(exc: Exception, stage: str) -> str:
+    """What a user reads when a job fails: the domain's own reason for an input the simulation
+    showed impossible (a ValueError names its field), a numerical failure as such, and for
+    anything else no Python text, only where it happened (the log has the traceback)."""
+    where = f" in the {stage} stage" if stage else ""
+    if isinstance(exc, ValueError):
+        return f"the input cannot be simulated{where}: {exc}"
+    if isinstance(exc, RuntimeError | ArithmeticError | np.linalg.LinAlgError):
+        return f"the simulation failed{where}: {exc}; a smaller options.time_step_s or element_length_m may help"
+    return f"internal error{where}; the server log has the details under this job's id"
+
+
 def run_job(data_dir: str, job_id: str, attempt: int, timeout_s: float) -> str:
     """Worker-process entry point: run one job and record its outcome in the store."""
     store = JobStore(Path(data_dir))
@@ -111,8 +125,9 @@ def run_job(data_dir: str, job_id: str, attempt: int, timeout_s: float) -> str:
         return "failed"
     except Exception as exc:  # a failed job records why; the server goes on
         log.error(_event("job", id=job_id, status="failed", error=traceback.format_exc(limit=5)))
-        message = f"{type(exc).__name__}: {exc}"
-        store.finish(job_id, attempt, "failed", error=message, timings=progress.close_stage())
+        store.finish(
+            job_id, attempt, "failed", error=failure_message(exc, progress.stage), timings=progress.close_stage()
+        )
         return "failed"
     store.finish(job_id, attempt, "succeeded", summary=summary, timings=progress.close_stage())
     return "succeeded"

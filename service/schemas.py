@@ -8,28 +8,43 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictInt
+
+import models.line as ml
+import models.pantograph as mp
 
 LINE_PRESETS = ("en50318-2002",)
 PANTOGRAPH_PRESETS = ("en50318-2002", "illustrative-3-mass")
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """Request models: unknown fields, numbers given as strings or booleans, and NaN or
+    infinity (1e400 parses as infinity) are all 422s naming the field."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
 
 # --- line -----------------------------------------------------------------------------------
 
 
 class WireSpec(Strict):
-    tension_n: float = Field(gt=0, description="Wire tension [N]")
-    mass_per_length_kg_m: float = Field(gt=0, description="Mass per length [kg/m]")
-    bending_stiffness_nm2: float = Field(ge=0, description="Bending stiffness EI [N m^2]")
+    tension_n: float = Field(gt=0, le=ml.MAX_TENSION_N, description="Wire tension [N]")
+    mass_per_length_kg_m: float = Field(gt=0, le=ml.MAX_MASS_PER_LENGTH_KG_M, description="Mass per length [kg/m]")
+    bending_stiffness_nm2: float = Field(
+        ge=0, le=ml.MAX_BENDING_STIFFNESS_NM2, description="Bending stiffness EI [N m^2]"
+    )
 
 
 class SteadyArmSpec(Strict):
-    mass_kg: float = Field(1.0, ge=0, description="Point mass on the contact wire at each support [kg]")
-    vertical_stiffness_n_m: float = Field(0.0, ge=0, description="Vertical spring of the arm [N/m]; 0 = hinged")
+    mass_kg: float = Field(
+        1.0, ge=0, le=ml.MAX_POINT_MASS_KG, description="Point mass on the contact wire at each support [kg]"
+    )
+    vertical_stiffness_n_m: float = Field(
+        0.0, ge=0, le=ml.MAX_SUPPORT_STIFFNESS_N_M, description="Vertical spring of the arm [N/m]; 0 = hinged"
+    )
+
+
+SupportStiffness = Annotated[float, Field(gt=0, le=ml.MAX_SUPPORT_STIFFNESS_N_M)]
 
 
 class LineSpec(Strict):
@@ -39,36 +54,54 @@ class LineSpec(Strict):
         "en50318-2002", description="Start from this preset; null to give every field"
     )
     n_spans: int | None = Field(None, ge=1, description="Number of spans of the line")
-    span_length_m: float | None = Field(None, gt=0, description="Span length [m]")
-    dropper_positions_m: list[float] | None = Field(
-        None, description="Dropper positions from the span's first support [m]", max_length=200
+    span_length_m: float | None = Field(None, gt=0, le=ml.MAX_SPAN_LENGTH_M, description="Span length [m]")
+    dropper_positions_m: list[Annotated[float, Field(ge=ml.MIN_DROPPER_GAP_M)]] | None = Field(
+        None,
+        description="Dropper positions from the span's first support [m], increasing, at least "
+        f"{ml.MIN_DROPPER_GAP_M:g} m from the supports and from each other",
+        min_length=1,
+        max_length=200,
     )
-    system_height_m: float | None = Field(None, gt=0, description="Messenger above contact wire at supports [m]")
+    system_height_m: float | None = Field(
+        None, gt=0, le=ml.MAX_SYSTEM_HEIGHT_M, description="Messenger above contact wire at supports [m]"
+    )
     contact_wire_presag_m: float | None = Field(None, ge=0, description="Mid-span pre-sag of the contact wire [m]")
     messenger: WireSpec | None = None
     contact: WireSpec | None = None
-    dropper_stiffness_n_m: float | None = Field(None, gt=0, description="Axial stiffness of a dropper [N/m]")
-    dropper_clamp_mass_mw_kg: float | None = Field(None, ge=0, description="Dropper clamp on the messenger [kg]")
-    dropper_clamp_mass_cw_kg: float | None = Field(None, ge=0, description="Dropper clamp on the contact wire [kg]")
-    steady_arm: SteadyArmSpec | None = None
-    mw_support_stiffness_n_m: float | Literal["rigid"] | None = Field(
-        None, description="Vertical stiffness of the messenger support [N/m], or 'rigid'"
+    dropper_stiffness_n_m: float | None = Field(
+        None, gt=0, le=ml.MAX_DROPPER_STIFFNESS_N_M, description="Axial stiffness of a dropper [N/m]"
     )
+    dropper_clamp_mass_mw_kg: float | None = Field(
+        None, ge=0, le=ml.MAX_POINT_MASS_KG, description="Dropper clamp on the messenger [kg]"
+    )
+    dropper_clamp_mass_cw_kg: float | None = Field(
+        None, ge=0, le=ml.MAX_POINT_MASS_KG, description="Dropper clamp on the contact wire [kg]"
+    )
+    steady_arm: SteadyArmSpec | None = None
+    mw_support_stiffness_n_m: (
+        Annotated[float, Field(gt=0, le=ml.MAX_SUPPORT_STIFFNESS_N_M)] | Literal["rigid"] | None
+    ) = Field(None, description="Vertical stiffness of the messenger support [N/m], or 'rigid'")
     anchor_spans: int | None = Field(None, ge=0, le=5, description="Extra spans modelled beyond each end")
     end_condition: Literal["pinned", "absorbing"] | None = Field(None, description="Wires past the anchor spans")
-    rayleigh_alpha_1_s: float | None = Field(None, ge=0, description="Rayleigh mass coefficient [1/s]")
-    rayleigh_beta_s: float | None = Field(None, ge=0, description="Rayleigh stiffness coefficient [s]")
+    rayleigh_alpha_1_s: float | None = Field(
+        None, ge=0, le=ml.MAX_RAYLEIGH_ALPHA_1_S, description="Rayleigh mass coefficient [1/s] (above: overdamped)"
+    )
+    rayleigh_beta_s: float | None = Field(
+        None, ge=0, le=ml.MAX_RAYLEIGH_BETA_S, description="Rayleigh stiffness coefficient [s] (above: overdamped)"
+    )
 
 
 # --- train, traffic -------------------------------------------------------------------------
 
 
 class CustomPantographSpec(Strict):
-    masses_kg: list[float] = Field(min_length=1, max_length=6, description="Lumped masses, head first [kg]")
-    stiffnesses_n_m: list[float] = Field(
+    masses_kg: list[Annotated[float, Field(gt=0, le=mp.MAX_MASS_KG)]] = Field(
+        min_length=1, max_length=6, description="Lumped masses, head first [kg]"
+    )
+    stiffnesses_n_m: list[Annotated[float, Field(ge=0, le=mp.MAX_STIFFNESS_N_M)]] = Field(
         min_length=1, max_length=6, description="Spring below each mass, the last to the roof [N/m]"
     )
-    dampings_n_s_m: list[float] = Field(
+    dampings_n_s_m: list[Annotated[float, Field(ge=0, le=mp.MAX_DAMPING_N_S_M)]] = Field(
         min_length=1,
         max_length=6,
         description="Damper below each mass, the last to the roof [N s/m]",
@@ -79,9 +112,19 @@ class PantographSpec(Strict):
     model: Literal["en50318-2002", "illustrative-3-mass"] | CustomPantographSpec = Field(
         "en50318-2002", description="A preset name or a custom lumped-mass chain"
     )
-    static_force_n: float | None = Field(None, gt=0, description="Static uplift force [N] (default: the model's)")
-    aero_a_n: float = Field(0.0, description="Aerodynamic uplift a in a + b v^2 [N]")
-    aero_b_n_s2_m2: float = Field(0.0, description="Aerodynamic uplift b in a + b v^2 [N s^2/m^2]")
+    static_force_n: float | None = Field(
+        None, gt=0, le=mp.MAX_UPLIFT_N, description="Static uplift force [N] (default: the model's)"
+    )
+    aero_a_n: float = Field(
+        0.0, ge=-mp.MAX_UPLIFT_N, le=mp.MAX_UPLIFT_N, description="Aerodynamic uplift a in a + b v^2 [N]"
+    )
+    aero_b_n_s2_m2: float = Field(
+        0.0,
+        ge=-mp.MAX_UPLIFT_N / 100.0**2,
+        le=mp.MAX_UPLIFT_N / 100.0**2,
+        description="Aerodynamic uplift b in a + b v^2 [N s^2/m^2]; static + a + b v^2 must lie in "
+        f"(0, {mp.MAX_UPLIFT_N:g}] N at the speed",
+    )
     position_m: float = Field(0.0, ge=0, description="Distance behind the leading pantograph [m]")
 
 
@@ -176,7 +219,7 @@ class FatigueSpec(Strict):
 
 
 class DropperSelection(Strict):
-    spans: tuple[int, int] | None = Field(None, description="First and last span (inclusive)")
+    spans: tuple[StrictInt, StrictInt] | None = Field(None, strict=False, description="First and last span (inclusive)")
     ids: list[str] | None = Field(None, max_length=5000, description="Dropper ids such as '5-3'")
 
 
@@ -205,8 +248,10 @@ class OptionsSpec(Strict):
     time_step_s: float = Field(1.0e-3, ge=1e-4, le=5e-3, description="Catenary time step [s]")
     element_length_m: float = Field(0.5, ge=0.05, le=5.0, description="Catenary element length [m]")
     dropper_segments: int = Field(30, ge=4, le=120, description="Rigid segments per multibody dropper")
-    analysis_spans: tuple[int, int] | None = Field(
-        None, description="Spans of the contact-force statistics (default: the middle two)"
+    analysis_spans: tuple[StrictInt, StrictInt] | None = Field(
+        None,
+        strict=False,  # a JSON array for the pair; its items stay strict integers
+        description="Spans of the contact-force statistics (default: the middle two)",
     )
 
 

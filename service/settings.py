@@ -50,6 +50,9 @@ class Settings(BaseSettings):
     dask_scheduler: str | None = Field(None, description="Dask scheduler address for studies")
     max_spans: int = Field(60, ge=1)
     max_droppers: int = Field(2000, ge=1)
+    max_elements: int = Field(
+        100_000, ge=1, description="Most finite elements of one catenary model (spans x span / element length)"
+    )
     max_simulated_s: float = Field(120.0, gt=0, description="Longest simulated passage")
     max_time_steps: int = Field(400_000, ge=1)
     max_history_samples: int = Field(5_000_000, ge=1, description="Longest load history for /v1/fatigue")

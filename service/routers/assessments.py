@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, HTTPException, Query, Response
 
-from models.catenary import build_model
-
 from .. import plots
-from ..convert import Assessment, LimitError, SpecError, assessment_from_request, at
+from ..convert import Assessment, LimitError, SpecError, assessment_from_request, check_statics
 from ..deps import RunnerDep, SettingsDep, StoreDep
+from ..middleware import JsonRoute
 from ..pipeline import load_arrays, load_table
 from ..schemas import (
     EXAMPLE_ASSESSMENT,
@@ -25,7 +25,7 @@ from ..settings import Settings
 from ..store import JobRecord, JobStore
 from . import jobs
 
-router = APIRouter(prefix="/v1/assessments", tags=["assessments"])
+router = APIRouter(prefix="/v1/assessments", tags=["assessments"], route_class=JsonRoute)
 KIND = "assessment"
 
 EXAMPLES = {
@@ -57,6 +57,14 @@ def check_limits(a: Assessment, settings: Settings, one_train: bool = False) -> 
         raise LimitError(
             ("line", "dropper_positions_m"),
             f"{n_droppers} droppers exceed the limit of {settings.max_droppers} (DROPPERLIFE_MAX_DROPPERS)",
+        )
+    spans = line.n_spans + 2 * line.anchor_spans
+    elements = spans * math.ceil(line.span_length_m / a.settings.element_length_m)
+    if elements > settings.max_elements:
+        raise LimitError(
+            ("options", "element_length_m"),
+            f"{spans} spans of {line.span_length_m:g} m in elements of {a.settings.element_length_m:g} m make "
+            f"{elements} elements, beyond the limit of {settings.max_elements} (DROPPERLIFE_MAX_ELEMENTS)",
         )
     k = a.ensemble.members
     if k > settings.max_members:
@@ -123,8 +131,7 @@ def create_assessment(
 ) -> AssessmentStatus:
     assessment = assessment_from_request(req)
     check_limits(assessment, settings, one_train=req.train is not None)
-    with at(("line",)):
-        build_model(assessment.line, assessment.settings.element_length_m)  # statics: physically possible?
+    check_statics(assessment.line, assessment.settings.element_length_m)  # statics: physically possible?
     return status_of(jobs.submit(store, runner, settings, response, req, KIND, router.prefix))
 
 

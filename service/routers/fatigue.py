@@ -11,11 +11,12 @@ from fatigue import FatigueAssessment, Traffic, assess_cycles, assess_history
 
 from ..convert import LimitError, SpecError, at, fatigue_from_spec, traffic_from_spec
 from ..deps import SettingsDep
+from ..middleware import JsonRoute
 from ..pipeline import finite_or_none
 from ..schemas import FatigueRequest, FatigueResponse
 from ..security import MutatingGuard
 
-router = APIRouter(prefix="/v1", tags=["fatigue"])
+router = APIRouter(prefix="/v1", tags=["fatigue"], route_class=JsonRoute)
 
 
 def fatigue_response(result: FatigueAssessment) -> FatigueResponse:

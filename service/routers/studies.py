@@ -6,10 +6,9 @@ from typing import Annotated
 
 from fastapi import APIRouter, Body, Response
 
-from models.catenary import build_model
-
-from ..convert import SpecError, assessment_from_request, at
+from ..convert import SpecError, assessment_from_request, check_statics
 from ..deps import RunnerDep, SettingsDep, StoreDep
+from ..middleware import JsonRoute
 from ..schemas import EXAMPLE_STUDY, StudyRequest, StudyStatus
 from ..security import MutatingGuard
 from ..store import JobRecord, JobStore
@@ -17,7 +16,7 @@ from ..studies import case_requests
 from . import jobs
 from .assessments import check_limits
 
-router = APIRouter(prefix="/v1/studies", tags=["studies"])
+router = APIRouter(prefix="/v1/studies", tags=["studies"], route_class=JsonRoute)
 KIND = "study"
 
 
@@ -54,8 +53,7 @@ def create_study(
             a = assessment_from_request(case)
             check_limits(a, settings, one_train=True)
             if name not in built:
-                with at(("line",)):
-                    build_model(a.line, a.settings.element_length_m)
+                check_statics(a.line, a.settings.element_length_m)
                 built.add(name)
         except SpecError as exc:
             raise SpecError((*prefix, *exc.loc), exc.msg, exc.kind) from exc

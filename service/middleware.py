@@ -1,0 +1,205 @@
+"""Request plumbing: request ids, one log line per request, and JSON for every unexpected error.
+
+A pure ASGI middleware (not ``BaseHTTPMiddleware``) so that it sees every response, including
+the 500 that Starlette's error middleware sends for an exception nothing else handled, and
+adds ``X-Request-ID`` to all of them. It also holds the body-size limit on the stream, whether
+or not the client sends ``Content-Length`` (Starlette's own limiter answers plain text, not the
+API's JSON error shape).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import time
+import traceback
+import uuid
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+from fastapi.exceptions import RequestValidationError
+from fastapi.routing import APIRoute
+from starlette.datastructures import MutableHeaders
+from starlette.exceptions import HTTPException
+from starlette.requests import Request
+from starlette.responses import JSONResponse, Response
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+log = logging.getLogger("dropperlife.http")
+
+REQUEST_ID_HEADER = "X-Request-ID"
+_CLIENT_ID = re.compile(r"[A-Za-z0-9._:-]{1,128}")
+
+
+def json_line(**fields: object) -> str:
+    """One structured log line."""
+    return json.dumps(fields, separators=(",", ":"), default=str)
+
+
+def request_id_of(scope: Scope) -> str:
+    """The request's id: set by :class:`RequestContext` (``-`` outside a request)."""
+    return str(scope.get("state", {}).get("request_id", "-"))
+
+
+def error_body(loc: list[str | int], msg: str, kind: str) -> dict[str, Any]:
+    """The one error shape of the API (FastAPI's 422 list)."""
+    return {"detail": [{"loc": loc, "msg": msg, "type": kind}]}
+
+
+class BodyTooLarge(HTTPException):
+    """The request body passed the size limit (raised while it is read)."""
+
+    def __init__(self, limit_bytes: int) -> None:
+        super().__init__(413, detail=body_too_large_message(limit_bytes))
+
+
+def body_too_large_message(limit_bytes: int) -> str:
+    return f"request body larger than the limit of {limit_bytes} bytes (setting DROPPERLIFE_MAX_REQUEST_BYTES)"
+
+
+class RequestContext:
+    """Give every request an id (the client's ``X-Request-ID`` when it is a plain token, else a
+    new one), echo it on the response, hold the body to ``max_body_bytes`` and log one JSON line
+    per request."""
+
+    def __init__(self, app: ASGIApp, max_body_bytes: int) -> None:
+        self.app = app
+        self.max_body_bytes = max_body_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        given = Request(scope).headers.get(REQUEST_ID_HEADER, "")
+        request_id = given if _CLIENT_ID.fullmatch(given) else uuid.uuid4().hex
+        scope.setdefault("state", {})["request_id"] = request_id
+        t0 = time.perf_counter()
+        status = 500
+
+        async def send_with_id(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = int(message["status"])
+                MutableHeaders(scope=message)[REQUEST_ID_HEADER] = request_id
+            await send(message)
+
+        limit = self.max_body_bytes
+        received = 0
+
+        async def receive_within_limit() -> Message:
+            nonlocal received
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > limit:
+                    raise BodyTooLarge(limit)
+            return message
+
+        length = Request(scope).headers.get("content-length")
+        try:
+            if length is not None and (not length.isdigit() or int(length) > limit):
+                response = JSONResponse(
+                    status_code=413, content=error_body(["body"], body_too_large_message(limit), "limit_exceeded")
+                )
+                await response(scope, receive, send_with_id)
+            else:
+                await self.app(scope, receive_within_limit, send_with_id)
+        finally:
+            log.info(
+                json_line(
+                    event="request",
+                    request_id=request_id,
+                    method=scope.get("method"),
+                    path=scope.get("path"),
+                    status=status,
+                    ms=round(1000 * (time.perf_counter() - t0), 1),
+                )
+            )
+
+
+async def internal_error(request: Request, exc: Exception) -> JSONResponse:
+    """Any exception nothing else handled: a logged traceback and a JSON 500 naming the request id."""
+    request_id = request_id_of(request.scope)
+    log.error(
+        json_line(
+            event="internal_error",
+            request_id=request_id,
+            method=request.method,
+            path=request.url.path,
+            error=f"{type(exc).__name__}: {exc}",
+            traceback=traceback.format_exception(exc, limit=8),
+        )
+    )
+    return JSONResponse(
+        status_code=500,
+        content=error_body(
+            [], f"internal error; the server log has it under request id {request_id}", "internal_error"
+        ),
+        headers={REQUEST_ID_HEADER: request_id},
+    )
+
+
+def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``json.loads`` hook: a key given twice in one object is an error, not the last one winning."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise DuplicateKey(key)
+        out[key] = value
+    return out
+
+
+class DuplicateKey(ValueError):
+    def __init__(self, key: str) -> None:
+        super().__init__(key)
+        self.key = key
+
+
+def _is_json(content_type: str) -> bool:
+    media = content_type.split(";", 1)[0].strip().lower()
+    return media == "application/json" or (media.startswith("application/") and media.endswith("+json"))
+
+
+class JsonRoute(APIRoute):
+    """A route whose JSON body must say so (else 415) and must not repeat a key (else 422).
+
+    The body is read (within the app's size limit) and parsed here once; FastAPI then uses the
+    parsed value Starlette caches on the request.
+    """
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+        if self.body_field is None:
+            return handler
+
+        async def strict_json(request: Request) -> Response:
+            body = await request.body()
+            if body:
+                content_type = request.headers.get("content-type", "")
+                if not _is_json(content_type):
+                    return JSONResponse(
+                        status_code=415,
+                        content=error_body(
+                            ["header", "content-type"],
+                            f"the body must be JSON (content-type application/json), got {content_type or 'none'!r}",
+                            "unsupported_media_type",
+                        ),
+                    )
+                try:
+                    request._json = json.loads(body, object_pairs_hook=_no_duplicate_keys)
+                except DuplicateKey as exc:
+                    raise RequestValidationError(
+                        [
+                            {
+                                "loc": ("body", exc.key),
+                                "msg": f"key {exc.key!r} appears twice in one JSON object",
+                                "type": "duplicate_key",
+                            }
+                        ]
+                    ) from None
+                except ValueError:
+                    pass  # FastAPI parses it again and answers its JSON decode error
+            return await handler(request)
+
+        return strict_json

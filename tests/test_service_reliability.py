@@ -1,0 +1,371 @@
+"""Reliability of the HTTP edge (issue 11): no 500 for bad input, exact errors, strict types,
+limits held on the stream, an atomic queue limit, and JSON for anything unexpected."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import threading
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from fatigue import preset_curve
+from models.assessment import Assessment, FatigueSetup, TrainType, assess
+from models.line import Wire
+from models.pantograph import Pantograph, Train
+from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
+from service.app import create_app
+from service.runner import failure_message
+from service.settings import Settings
+from service.store import JobStore, QueueFull
+
+JSON = {"content-type": "application/json"}
+ONE = '{"train":{"speed_kmh":300},"traffic":{"trains_per_day":1}}'
+
+
+@pytest.fixture
+def client(tmp_path: Path) -> Iterator[TestClient]:
+    app = create_app(Settings(data_dir=tmp_path, max_queue=5), start_runner=False)
+    with TestClient(app, raise_server_exceptions=False) as c:
+        yield c
+
+
+def with_line(line: str, train: str = '{"speed_kmh":300}', traffic: str = '{"trains_per_day":1}') -> str:
+    return f'{{"line":{line},"train":{train},"traffic":{traffic}}}'
+
+
+# --- 500s: unexpected errors answer JSON with a request id ------------------------------------
+
+
+def test_an_unexpected_error_answers_json_500_with_a_request_id_and_logs_it(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    app = create_app(Settings(data_dir=tmp_path), start_runner=False)
+
+    @app.get("/boom")
+    def boom() -> None:
+        raise KeyError(0)
+
+    with TestClient(app, raise_server_exceptions=False) as c, caplog.at_level(logging.INFO, "dropperlife.http"):
+        r = c.get("/boom", headers={"X-Request-ID": "trace-42"})
+    assert r.status_code == 500 and r.headers["content-type"] == "application/json"
+    assert r.headers["x-request-id"] == "trace-42"
+    (detail,) = r.json()["detail"]
+    assert detail["type"] == "internal_error" and "trace-42" in detail["msg"] and "KeyError" not in detail["msg"]
+    lines = [json.loads(rec.getMessage()) for rec in caplog.records if rec.getMessage().startswith("{")]
+    error = next(line for line in lines if line["event"] == "internal_error")
+    assert error["request_id"] == "trace-42" and error["error"] == "KeyError: 0" and error["traceback"]
+    request = next(line for line in lines if line["event"] == "request")
+    assert request["status"] == 500 and request["request_id"] == "trace-42"
+
+
+def test_every_response_carries_a_request_id(client: TestClient) -> None:
+    made = client.get("/health").headers["x-request-id"]
+    assert len(made) == 32 and made != client.get("/health").headers["x-request-id"]
+    assert client.get("/health", headers={"X-Request-ID": "abc.1-2"}).headers["x-request-id"] == "abc.1-2"
+    # a header that is not a plain token is replaced, not echoed into logs and responses
+    assert client.get("/health", headers={"X-Request-ID": 'a b"<>'}).headers["x-request-id"] != 'a b"<>'
+    assert client.post("/v1/fatigue", content=b"{", headers=JSON).headers["x-request-id"]
+
+
+# --- items 1-4: what can be known at submission is a 422 naming the field ----------------------
+
+
+@pytest.mark.parametrize(
+    ("body", "loc"),
+    [
+        (with_line('{"dropper_stiffness_n_m":1e20}'), ["line", "dropper_stiffness_n_m"]),  # item 2
+        (with_line('{"dropper_positions_m":[5e-324]}'), ["line", "dropper_positions_m", 0]),  # item 3
+        (with_line('{"dropper_positions_m":[1e-300]}'), ["line", "dropper_positions_m", 0]),
+        (with_line('{"dropper_positions_m":[10, 10.01]}'), ["line", "dropper_positions_m", 1]),
+        (with_line('{"rayleigh_beta_s":1e308}'), ["line", "rayleigh_beta_s"]),  # item 4
+        (with_line('{"rayleigh_alpha_1_s":1e308}'), ["line", "rayleigh_alpha_1_s"]),
+        (
+            with_line('{"messenger":{"tension_n":1e308,"mass_per_length_kg_m":1.07,"bending_stiffness_nm2":1}}'),
+            ["line", "messenger", "tension_n"],
+        ),
+        (
+            with_line('{"contact":{"tension_n":2e4,"mass_per_length_kg_m":1e308,"bending_stiffness_nm2":1}}'),
+            ["line", "contact", "mass_per_length_kg_m"],
+        ),
+        (with_line('{"dropper_positions_m":[]}'), ["line", "dropper_positions_m"]),
+        (with_line('{"span_length_m":1e9}'), ["line", "span_length_m"]),
+        (
+            with_line("{}", '{"speed_kmh":300,"pantographs":[{"aero_a_n":1e9}]}'),
+            ["train", "pantographs", 0, "aero_a_n"],
+        ),
+        (  # within every single bound, but the mean uplift at the speed is not a pantograph's
+            with_line("{}", '{"speed_kmh":300,"pantographs":[{"aero_a_n":900}]}'),
+            ["train", "pantographs", 0],
+        ),
+        (
+            with_line("{}", '{"speed_kmh":300,"pantographs":[{"aero_a_n":-200}]}'),
+            ["train", "pantographs", 0],
+        ),
+        (  # item 4: tiny traffic (the product underflows to 0 passages a year)
+            with_line("{}", traffic='{"trains_per_day":1e-200,"days_per_year":1e-200}'),
+            ["traffic", "trains_per_day"],
+        ),
+        (
+            '{"traffic":{"types":[{"name":"a","train":{"speed_kmh":300},"trains_per_day":1e-300}],'
+            '"days_per_year":1e-300}}',
+            ["traffic", "types", 0, "trains_per_day"],
+        ),
+        (  # item 12: a NaN speed is not told "<= 500"
+            with_line("{}", '{"speed_kmh":NaN}'),
+            ["train", "speed_kmh"],
+        ),
+    ],
+)
+def test_impossible_lines_and_trains_are_422_at_submission(client: TestClient, body: str, loc: list[Any]) -> None:
+    r = client.post("/v1/assessments", content=body, headers=JSON)
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"]
+    assert any(d["loc"][1:] == loc and d["msg"] for d in detail), detail
+    assert client.get("/health").json()["queued"] == 0  # nothing was accepted
+
+
+def test_a_nan_speed_is_told_it_must_be_finite(client: TestClient) -> None:
+    r = client.post("/v1/assessments", content=with_line("{}", '{"speed_kmh":NaN}'), headers=JSON)
+    assert "finite" in r.json()["detail"][0]["msg"]
+
+
+def test_a_study_variant_with_an_impossible_line_is_422_naming_the_variant(client: TestClient) -> None:
+    body = {
+        "speeds_kmh": [250],
+        "variants": [{"name": "stiff", "line": {"dropper_stiffness_n_m": 1e20}}],
+        "traffic": {"trains_per_day": 1},
+    }
+    r = client.post("/v1/studies", json=body)
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["body", "variants", 0, "line", "dropper_stiffness_n_m"]
+
+
+def test_a_line_without_a_static_state_is_422_not_500(client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Whatever makes the static solution fail at submission is the line's fault, said as such."""
+    import service.convert
+
+    def unsettled(*_: object) -> None:
+        raise RuntimeError("static solution: the slack-dropper set did not settle in 50 iterations")
+
+    monkeypatch.setattr(service.convert, "build_model", unsettled)
+    r = client.post("/v1/assessments", content=ONE, headers=JSON)
+    assert r.status_code == 422
+    (detail,) = r.json()["detail"]
+    assert detail["loc"] == ["body", "line"] and "did not settle" in detail["msg"]
+
+
+def test_the_python_api_names_the_same_fields() -> None:
+    with pytest.raises(ValueError, match=r"^dropper_stiffness_n_m: must be <= 1e\+08"):
+        dataclasses.replace(EN50318_LINE, dropper_stiffness_n_m=1e20)
+    with pytest.raises(ValueError, match=r"^dropper_positions_m\[0\]: .* closer than 0.05 m to a support"):
+        dataclasses.replace(EN50318_LINE, dropper_positions_m=(5e-324,))
+    with pytest.raises(ValueError, match=r"^rayleigh_beta_s: .*overdamped"):
+        dataclasses.replace(EN50318_LINE, rayleigh_beta_s=1e308)
+    with pytest.raises(ValueError, match=r"^pantographs\[0\]: the mean uplift"):
+        Train.single(300 / 3.6, dataclasses.replace(EN50318_PANTOGRAPH, aero_a_n=900.0))
+    curve = FatigueSetup(preset_curve("illustrative-dropper-load-k5"))
+    train = TrainType("t", Train.single(300 / 3.6, EN50318_PANTOGRAPH), 1e-200)
+    with pytest.raises(ValueError, match=r"^traffic\[0\]\.trains_per_day: .* 0 passages a year"):
+        Assessment(line=EN50318_LINE, traffic=(train,), fatigue=curve, days_per_year=1e-200)
+    no_droppers = dataclasses.replace(EN50318_LINE, dropper_positions_m=())  # a valid line (bare wires) ...
+    train = TrainType("t", Train.single(300 / 3.6, EN50318_PANTOGRAPH), 10.0)
+    with pytest.raises(ValueError, match=r"^line\.dropper_positions_m"):  # ... but nothing to assess
+        Assessment(line=no_droppers, traffic=(train,), fatigue=curve)
+
+
+def test_a_job_that_fails_says_why_without_python_text() -> None:
+    """What only the simulation can find fails the job with a sentence, never a traceback line."""
+    internal = failure_message(KeyError(0), "droppers")
+    assert internal.startswith("internal error in the droppers stage") and "KeyError" not in internal
+    numeric = failure_message(RuntimeError("contact/slack active set did not settle within one step"), "catenary")
+    assert numeric.startswith("the simulation failed in the catenary stage: contact/slack") and "time_step_s" in numeric
+    physical = failure_message(ValueError("catenary: no dropper is stretched in the static state"), "droppers")
+    assert physical == (
+        "the input cannot be simulated in the droppers stage: catenary: no dropper is stretched in the static state"
+    )
+
+
+@pytest.mark.slow
+def test_a_one_span_line_is_assessed() -> None:
+    """One span: the contact statistics' section is the whole run (it failed inside the job)."""
+    line = dataclasses.replace(EN50318_LINE, n_spans=1)
+    curve = FatigueSetup(preset_curve("illustrative-dropper-load-k5"))
+    train = TrainType("t", Train.single(250 / 3.6, EN50318_PANTOGRAPH), 10.0)
+    from models.assessment import Ensemble
+
+    result = assess(Assessment(line=line, traffic=(train,), fatigue=curve, ensemble=Ensemble(members=2, seed=1)))
+    assert len(result.ids) == len(line.dropper_positions_m)
+    (stats,) = result.contact_statistics()
+    assert stats["section_m"] == [0.0, line.span_length_m] and 50.0 < stats["mean_n"] < 250.0
+
+
+# --- item 14: strict types, duplicate keys, content type ---------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("path", "body", "loc"),
+    [
+        ("/v1/assessments", '{"train":{"speed_kmh":"300"},"traffic":{"trains_per_day":1}}', ["train", "speed_kmh"]),
+        (
+            "/v1/assessments",
+            '{"train":{"speed_kmh":300},"traffic":{"trains_per_day":"1"}}',
+            ["traffic", "trains_per_day"],
+        ),
+        ("/v1/assessments", '{"train":{"speed_kmh":true},"traffic":{"trains_per_day":1}}', ["train", "speed_kmh"]),
+        ("/v1/assessments", with_line('{"system_height_m":true}'), ["line", "system_height_m"]),
+        ("/v1/assessments", with_line('{"n_spans":"4"}'), ["line", "n_spans"]),
+        ("/v1/assessments", with_line('{"n_spans":4.0}'), ["line", "n_spans"]),
+        (
+            "/v1/assessments",
+            '{"train":{"speed_kmh":300},"traffic":{"trains_per_day":1},"options":{"analysis_spans":["1",2]}}',
+            ["options", "analysis_spans", 0],
+        ),
+        ("/v1/fatigue", '{"force_n":[0,"100",0]}', ["force_n", 1]),
+        ("/v1/fatigue", '{"force_n":[0,true,0]}', ["force_n", 1]),
+        ("/v1/fatigue", '{"force_n":[0,100,0],"passages_per_train":"2"}', ["passages_per_train"]),
+    ],
+)
+def test_numbers_given_as_strings_or_booleans_are_422(client: TestClient, path: str, body: str, loc: list[Any]) -> None:
+    r = client.post(path, content=body, headers=JSON)
+    assert r.status_code == 422, r.text
+    assert any(d["loc"][1:] == loc for d in r.json()["detail"]), r.json()
+
+
+def test_pairs_are_still_json_arrays(client: TestClient) -> None:
+    body = '{"train":{"speed_kmh":300},"traffic":{"trains_per_day":1},"options":{"analysis_spans":[4,5]}}'
+    assert client.post("/v1/assessments", content=body, headers=JSON).status_code == 202
+
+
+def test_the_python_api_rejects_booleans_as_numbers() -> None:
+    with pytest.raises(ValueError, match=r"^tension_n: must be a finite number"):
+        Wire(True, 1.0, 100.0)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^system_height_m"):
+        dataclasses.replace(EN50318_LINE, system_height_m=True)
+    with pytest.raises(ValueError, match=r"^static_force_n"):
+        Pantograph((7.0,), (1e4,), (10.0,), static_force_n=True)  # type: ignore[arg-type]
+
+
+def test_a_key_given_twice_is_422(client: TestClient) -> None:
+    body = '{"train":{"speed_kmh":300},"train":{"speed_kmh":200},"traffic":{"trains_per_day":1}}'
+    r = client.post("/v1/assessments", content=body, headers=JSON)
+    assert r.status_code == 422
+    (detail,) = r.json()["detail"]
+    assert detail["loc"] == ["body", "train"] and detail["type"] == "duplicate_key"
+    r = client.post("/v1/fatigue", content='{"force_n":[0,100,0],"residue":"half","residue":"drop"}', headers=JSON)
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "residue"]
+
+
+@pytest.mark.parametrize("content_type", ["text/plain", "application/x-www-form-urlencoded", None])
+def test_a_body_that_is_not_declared_json_is_415(client: TestClient, content_type: str | None) -> None:
+    headers = {} if content_type is None else {"content-type": content_type}
+    r = client.post("/v1/fatigue", content=b'{"force_n":[0,100,0]}', headers=headers)
+    assert r.status_code == 415
+    assert r.json()["detail"][0]["loc"] == ["header", "content-type"]
+    assert client.post("/v1/fatigue", content=b'{"force_n":[0,100,0]}', headers=JSON).status_code == 200
+    assert (
+        client.post(
+            "/v1/fatigue", content=b'{"force_n":[0,100,0]}', headers={"content-type": "application/json; charset=utf-8"}
+        ).status_code
+        == 200
+    )
+
+
+# --- item 15: the body limit holds on the stream ----------------------------------------------
+
+
+def test_a_chunked_body_past_the_limit_is_413(tmp_path: Path) -> None:
+    app = create_app(Settings(data_dir=tmp_path, max_request_bytes=4096), start_runner=False)
+
+    def chunks() -> Iterator[bytes]:  # no Content-Length: httpx sends it chunked
+        yield b'{"force_n":['
+        for _ in range(100):
+            yield b"80.0," * 200
+        yield b"80.0]}"
+
+    with TestClient(app) as c:
+        r = c.post("/v1/fatigue", content=chunks(), headers=JSON)
+        assert "content-length" not in {k.lower() for k in r.request.headers}
+        assert r.status_code == 413
+        (detail,) = r.json()["detail"]
+        assert detail["type"] == "limit_exceeded" and "4096" in detail["msg"]
+        small = c.post("/v1/fatigue", content=iter([b'{"force_n":', b"[0,100,0]}"]), headers=JSON)
+        assert small.status_code == 200
+
+
+def test_the_server_stops_reading_a_body_at_the_limit(tmp_path: Path) -> None:
+    """At the ASGI level (a test client buffers the whole body): the app asks for no more body
+    messages once the limit is passed, and answers 413."""
+    import asyncio
+
+    app = create_app(Settings(data_dir=tmp_path, max_request_bytes=4096), start_runner=False)
+    scope = {
+        "type": "http",
+        "asgi": {"version": "3.0"},
+        "http_version": "1.1",
+        "method": "POST",
+        "scheme": "http",
+        "path": "/v1/fatigue",
+        "raw_path": b"/v1/fatigue",
+        "query_string": b"",
+        "root_path": "",
+        "headers": [(b"content-type", b"application/json"), (b"transfer-encoding", b"chunked")],
+        "client": ("test", 1),
+        "server": ("test", 80),
+    }
+    pulled = 0
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        nonlocal pulled
+        pulled += 1
+        return {"type": "http.request", "body": b"80.0," * 200, "more_body": pulled < 10_000}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    asyncio.run(app(scope, receive, send))  # type: ignore[arg-type]
+    assert sent[0]["status"] == 413
+    assert pulled == 5  # 4 x 1000 bytes are within 4096, the fifth passes it
+
+
+# --- item 9: the queue limit is one transaction -----------------------------------------------
+
+
+def test_concurrent_submissions_never_pass_the_queue_limit(tmp_path: Path) -> None:
+    store = JobStore(tmp_path)
+    start = threading.Barrier(10)
+
+    def submit(i: int) -> str:
+        start.wait()
+        try:
+            store.submit(f"a{i}", "assessment", "{}", f"hash{i}", max_queued=3)
+        except QueueFull:
+            return "full"
+        return "queued"
+
+    with ThreadPoolExecutor(10) as pool:
+        outcomes = list(pool.map(submit, range(10)))
+    assert outcomes.count("queued") == 3 and store.count("queued") == 3
+    # the same request again is its existing job, not a new one, even with the queue full
+    i = outcomes.index("queued")
+    job, created = store.submit("other", "assessment", "{}", f"hash{i}", max_queued=3)
+    assert not created and job.id == f"a{i}"
+    with pytest.raises(QueueFull):
+        store.submit("new", "assessment", "{}", "another", max_queued=3)
+
+
+def test_ten_simultaneous_http_submits_against_a_limit_of_3(tmp_path: Path) -> None:
+    app = create_app(Settings(data_dir=tmp_path, max_queue=3), start_runner=False)
+    with TestClient(app) as c:
+        bodies = [{"train": {"speed_kmh": 200 + i}, "traffic": {"trains_per_day": 1}} for i in range(10)]
+        with ThreadPoolExecutor(10) as pool:
+            codes = list(pool.map(lambda b: c.post("/v1/assessments", json=b).status_code, bodies))
+        assert sorted(codes) == [202] * 3 + [429] * 7
+        assert c.get("/health").json()["queued"] == 3
