@@ -85,7 +85,7 @@ def one_passage(repeat: int) -> None:
             t0 = time.perf_counter()
             cat = simulate(a.line, train, a.settings)
             t1 = time.perf_counter()
-            simulate_line(cat, settings=settings, line=a.line, workers=workers)
+            simulate_line(cat, settings=settings, clamps=a.line, workers=workers)
             t2 = time.perf_counter()
             walls.append(t2 - t0)
             parts.append((t1 - t0, t2 - t1))

@@ -83,7 +83,7 @@ def imperfection_study(speed: float, workers: int) -> None:
     catenary, _ = run_reference(speed)
     droppers = [4, 8, 9, 13]
     for bow in bows:
-        res = simulate_line(catenary, droppers, wire=DropperWire(bow_ratio=bow), line=EN50318_LINE, workers=workers)
+        res = simulate_line(catenary, droppers, wire=DropperWire(bow_ratio=bow), clamps=EN50318_LINE, workers=workers)
         for k, d in enumerate(droppers):
             ex = np.concatenate([res.top_force_extremes_n[k], res.bottom_force_extremes_n[k]], axis=1)
             peak, low, _ = measures(ex)
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     t_catenary = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    result = simulate_line(catenary, line=None if args.rigid else EN50318_LINE, workers=args.workers)
+    result = simulate_line(catenary, clamps="rigid" if args.rigid else EN50318_LINE, workers=args.workers)
     t_droppers = time.perf_counter() - t1
 
     dropper_s = float(np.sum(result.n_steps * result.time_step_s))

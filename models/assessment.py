@@ -397,7 +397,7 @@ def run_member(
         cat,
         droppers=idx,
         settings=settings,
-        line=a.line,
+        clamps=a.line,
         sideways_m=draws.ambient_m[idx],
         progress=lambda f: quiet("droppers", f),
     )

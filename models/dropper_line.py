@@ -34,7 +34,7 @@ from concurrent.futures import Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, fields
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -359,10 +359,11 @@ def _split_batches(cost: FloatArray, workers: int) -> list[IntArray]:
 def simulate_line(
     catenary: CatenaryResult,
     droppers: Sequence[int] | IntArray | None = None,
+    *,
+    clamps: Line | Literal["rigid"],
     wire: DropperWire | None = None,
     settings: ChainSettings | None = None,
     window: LineWindow | None = None,
-    line: Line | None = None,
     workers: int = 1,
     progress: Callable[[float], None] | None = None,
     sideways_m: npt.ArrayLike | None = None,
@@ -370,9 +371,11 @@ def simulate_line(
     """Multibody load histories of the droppers of a catenary run (the service's entry point).
 
     ``droppers``: indices into the catenary's droppers (default: all). ``wire``: default
-    :class:`DropperWire` with the FEM's dropper stiffness. ``line``: the line the catenary run
-    simulated; when given, the clamps yield to the chain's extra pull through the wires'
-    local impedance (:func:`clamp_compliance`), otherwise they follow the record rigidly.
+    :class:`DropperWire` with the FEM's dropper stiffness. ``clamps`` (required, no default:
+    the choice moves peak forces by a factor of 2-3): the :class:`Line` the catenary run
+    simulated, whose wires the clamps yield through to the chain's extra pull (their local
+    impedance, :func:`clamp_compliance`), or ``"rigid"``: the clamps follow the record exactly
+    (a 1.01 m dropper then peaks at ~760 N against ~280 N with the wires' compliance).
     ``workers`` > 1 shares the droppers among that many processes. ``progress(fraction)`` is
     called as the droppers are done (about every 0.1 s of wall time with workers); an exception
     it raises (a cancelled job) stops every batch after its current dropper and propagates.
@@ -383,6 +386,11 @@ def simulate_line(
     rest in the plane.
     """
     t0 = time.perf_counter()
+    require(
+        isinstance(clamps, Line) or clamps == "rigid",
+        "clamps",
+        f"must be the simulated Line (compliant clamps) or 'rigid', got {clamps!r}",
+    )
     n_all = catenary.dropper_length_m.size
     idx = np.arange(n_all) if droppers is None else np.asarray(list(droppers), dtype=np.int64)
     require(idx.size >= 1, "droppers", "select at least one dropper")
@@ -394,7 +402,7 @@ def simulate_line(
         wire = DropperWire(axial_stiffness_n_m=k_fem)
     settings = settings or LINE_SETTINGS
     window = window or LineWindow()
-    clamps = None if line is None else clamp_compliance(line, catenary, idx)
+    compliance = None if isinstance(clamps, str) else clamp_compliance(clamps, catenary, idx)
     arrays = _Record(**{f.name: getattr(catenary, f.name) for f in fields(_Record)})
     start, end = dropper_windows(catenary, idx, window)
     side = None
@@ -404,19 +412,19 @@ def simulate_line(
         require(bool(np.all(np.isfinite(side))), "sideways_m", "must be finite")
     chain = Chain(catenary.dropper_length_m[idx], wire, settings.n_segments)
     if workers == 1 or idx.size == 1:
-        runs = _simulate_batch(arrays, idx, wire, settings, (start, end), clamps, k_fem, progress, side)
+        runs = _simulate_batch(arrays, idx, wire, settings, (start, end), compliance, k_fem, progress, side)
     else:
         cost = (end - start) / own_time_step(chain, settings)
         batches = _split_batches(cost, min(workers, idx.size))
-        parts = _run_batches(arrays, idx, batches, wire, settings, (start, end), clamps, k_fem, progress, side)
+        parts = _run_batches(arrays, idx, batches, wire, settings, (start, end), compliance, k_fem, progress, side)
         runs = [None] * idx.size  # type: ignore[list-item]
         for batch, part in zip(batches, parts, strict=True):
             for k, run in zip(batch, part, strict=True):
                 runs[int(k)] = run
     note = (
         "clamps: the FEM record plus the wires' local compliance (clamp mass, 2 sqrt(T rho), T (1/a + 1/b))"
-        if line is not None
-        else "clamps: rigid, the FEM record (no line given): a persistent sideways swing then stretches the dropper"
+        if compliance is not None
+        else "clamps: rigid, the FEM record (clamps='rigid'): a persistent sideways swing then stretches the dropper"
     )
     return assemble(
         chain.length_m, chain.node_arc_m, settings.n_segments, runs, start, idx, time.perf_counter() - t0,
@@ -612,7 +620,7 @@ def main(argv: list[str] | None = None) -> int:
     if not 0 <= args.dropper < catenary.dropper_length_m.size:
         parser.error(f"--dropper: 0..{catenary.dropper_length_m.size - 1}")
     settings = ChainSettings(output_step_s=2.5e-4, lateral_step_s=1e-3)
-    result = simulate_line(catenary, [args.dropper], settings=settings, line=None if args.rigid else EN50318_LINE)
+    result = simulate_line(catenary, [args.dropper], settings=settings, clamps="rigid" if args.rigid else EN50318_LINE)
     row = compare_with_fem(result, catenary)[0]
     t_range = None
     if args.t_from is not None or args.t_to is not None:

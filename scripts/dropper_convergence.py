@@ -95,7 +95,8 @@ def print_line() -> None:
     for label, (wire, n) in cases.items():
         t0 = time.perf_counter()
         settings = ChainSettings(n_segments=n, record_lateral=False)
-        damage[label] = line_damage(simulate_line(catenary, droppers, wire=wire, settings=settings, line=EN50318_LINE))
+        result = simulate_line(catenary, droppers, wire=wire, settings=settings, clamps=EN50318_LINE)
+        damage[label] = line_damage(result)
         print(f"  line {label}: {time.perf_counter() - t0:5.1f} s", flush=True)
     ref = damage["n = 30"]
     print("\nline, 90 droppers, top clamp force sum(range^5), change from n = 30")

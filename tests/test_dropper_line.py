@@ -36,7 +36,7 @@ def catenary():
 
 @pytest.fixture(scope="module")
 def line_run(catenary):
-    return simulate_line(catenary, SELECTION, line=EN50318_LINE)
+    return simulate_line(catenary, SELECTION, clamps=EN50318_LINE)
 
 
 def test_fem_stiffness_and_windows(catenary) -> None:
@@ -101,8 +101,8 @@ def test_rigid_clamps_pump_the_tension(catenary) -> None:
     """Without the wires' compliance the persistent sideways swing stretches the dropper."""
     short = _shortened(catenary, 2.5)
     settings = ChainSettings(output_step_s=5e-4, record_lateral=False)
-    rigid = simulate_line(short, [9], settings=settings)
-    compliant = simulate_line(short, [9], settings=settings, line=EN50318_LINE)
+    rigid = simulate_line(short, [9], settings=settings, clamps="rigid")
+    compliant = simulate_line(short, [9], settings=settings, clamps=EN50318_LINE)
     t = rigid.time_s[0]
     late = t > 1.5
     fem = np.interp(t, short.time_s, short.dropper_force_n[9])
@@ -112,7 +112,7 @@ def test_rigid_clamps_pump_the_tension(catenary) -> None:
     assert abs(np.mean(mean_comp[late]) / np.mean(fem[late]) - 1.0) < 0.1
 
 
-@pytest.mark.parametrize("line", [EN50318_LINE, None], ids=["compliant-clamps", "rigid-clamps"])
+@pytest.mark.parametrize("line", [EN50318_LINE, "rigid"], ids=["compliant-clamps", "rigid-clamps"])
 def test_a_dropper_alone_equals_the_same_dropper_in_any_batch(catenary, line) -> None:
     """Bit for bit: a dropper's result depends on nothing but its own inputs, not on the droppers
     simulated with it nor on how they are shared among workers (each chain runs on its own, at
@@ -120,12 +120,12 @@ def test_a_dropper_alone_equals_the_same_dropper_in_any_batch(catenary, line) ->
     by 20-33 %."""
     short = _shortened(catenary, 1.2)
     sel = [0, 4, 8, 9, 17, 22]
-    batch = simulate_line(short, sel, line=line)
-    two = simulate_line(short, sel, line=line, workers=2)
+    batch = simulate_line(short, sel, clamps=line)
+    two = simulate_line(short, sel, clamps=line, workers=2)
     for name in ("top_force_extremes_n", "bottom_moment_extremes_nm", "lateral_m", "time_s"):
         assert np.array_equal(getattr(batch, name), getattr(two, name), equal_nan=True), name
     for k, d in enumerate(sel):
-        alone = simulate_line(short, [d], line=line)
+        alone = simulate_line(short, [d], clamps=line)
         n = int(alone.n_samples[0])
         assert int(batch.n_samples[k]) == n and batch.time_step_s[k] == alone.time_step_s[0]
         for name in ("top_force_extremes_n", "bottom_force_extremes_n", "top_moment_extremes_nm", "top_height_m"):
@@ -138,12 +138,12 @@ def test_progress_is_reported_and_a_raising_callback_stops_the_run(catenary, wor
     short = _shortened(catenary, 1.5)
     sel = list(range(12))
     seen: list[float] = []
-    res = simulate_line(short, sel, line=EN50318_LINE, workers=workers, progress=seen.append)
+    res = simulate_line(short, sel, clamps=EN50318_LINE, workers=workers, progress=seen.append)
     # in the caller: once per dropper; with workers: as the caller polls them (every 0.1 s)
     assert len(seen) == len(sel) if workers == 1 else len(seen) >= 2
     assert all(0.0 <= f <= 1.0 for f in seen) and seen == sorted(seen)
     assert seen[-1] == pytest.approx(1.0)
-    plain = simulate_line(short, sel, line=EN50318_LINE, workers=workers)
+    plain = simulate_line(short, sel, clamps=EN50318_LINE, workers=workers)
     assert np.array_equal(res.top_force_n, plain.top_force_n, equal_nan=True)  # watching changes nothing
 
     class Cancelled(Exception):
@@ -157,7 +157,7 @@ def test_progress_is_reported_and_a_raising_callback_stops_the_run(catenary, wor
             raise Cancelled
 
     with pytest.raises(Cancelled):
-        simulate_line(short, sel, line=EN50318_LINE, workers=workers, progress=cancel_early)
+        simulate_line(short, sel, clamps=EN50318_LINE, workers=workers, progress=cancel_early)
     assert calls[-1] < 1.0  # it stopped before the end
 
 
@@ -187,7 +187,7 @@ def test_line_mode_converges_with_the_step(catenary) -> None:
     measures = []
     for factor in (1.0, 0.5):
         settings = ChainSettings(time_step_s=dt * factor, output_step_s=out, record_lateral=False)
-        res = simulate_line(short, sel, settings=settings, line=EN50318_LINE)
+        res = simulate_line(short, sel, settings=settings, clamps=EN50318_LINE)
         row = []
         for k in range(len(sel)):
             history = res.top_force_extremes_n[k, : res.n_samples[k]].reshape(-1)

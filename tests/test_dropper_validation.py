@@ -133,8 +133,23 @@ def test_line_rejects_bad_droppers() -> None:
 
     fake = Fake(np.ones(3))
     with pytest.raises(ValueError, match=r"^droppers"):
-        simulate_line(fake, [5])  # type: ignore[arg-type]
+        simulate_line(fake, [5], clamps="rigid")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^droppers"):
-        simulate_line(fake, [])  # type: ignore[arg-type]
+        simulate_line(fake, [], clamps="rigid")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^workers"):
-        simulate_line(fake, [0], workers=0)  # type: ignore[arg-type]
+        simulate_line(fake, [0], clamps="rigid", workers=0)  # type: ignore[arg-type]
+
+
+def test_line_mode_needs_an_explicit_clamp_model() -> None:
+    """Rigid clamps were the silent default without ``line=`` (peaks 2-3 x those with the
+    wires' compliance): now the caller must say which."""
+    import inspect
+
+    from models.dropper_line import simulate_line
+
+    clamps = inspect.signature(simulate_line).parameters["clamps"]
+    assert clamps.default is inspect.Parameter.empty and clamps.kind is inspect.Parameter.KEYWORD_ONLY
+    with pytest.raises(TypeError, match="clamps"):
+        simulate_line(object(), [0])  # type: ignore[arg-type, call-arg]
+    with pytest.raises(ValueError, match=r"^clamps: must be the simulated Line"):
+        simulate_line(type("Fake", (), {"dropper_length_m": np.ones(3)})(), [0], clamps="compliant")  # type: ignore[arg-type]
