@@ -66,10 +66,17 @@ class Traffic:
         if days > 366.0:
             raise ValueError(f"days_per_year: must be in (0, 366], got {days!r}")
         object.__setattr__(self, "days_per_year", days)
+        n = self.passages_per_year
+        if not (math.isfinite(n) and n > 0.0):
+            raise ValueError(
+                f"trains_per_day: {self.trains_per_day!r} trains a day x {self.pantographs_per_train} "
+                f"histories a train x {days!r} days a year gives {n!r} passages a year, which is not a "
+                "positive finite number (the product under- or overflows a float)"
+            )
 
     @property
     def passages_per_year(self) -> float:
-        """trains/day x passages (histories) per train x days/year."""
+        """trains/day x passages (histories) per train x days/year (a positive finite float)."""
         return self.trains_per_day * self.pantographs_per_train * self.days_per_year
 
 

@@ -219,6 +219,12 @@ class Assessment:
             require(name not in names[:i], f"traffic[{i}].name", f"duplicate train type name {name!r}")
         require_positive(self.days_per_year, "days_per_year")
         require(self.days_per_year <= 366, "days_per_year", "must be <= 366")
+        for i, n in enumerate(self.passages_per_year.tolist()):
+            require(
+                math.isfinite(n) and n > 0.0,
+                f"traffic[{i}].trains_per_day",
+                f"trains a day x days a year gives {n!r} passages a year, not a positive finite number",
+            )
         n = self.line.n_spans
         for name, value in (("run_in_spans", self.run_in_spans), ("run_out_spans", self.run_out_spans)):
             if value is not None:

@@ -241,9 +241,28 @@ def fatigue_from_spec(spec: FatigueSpec, prefix: Loc = ("fatigue",)) -> FatigueS
         )
 
 
-def traffic_from_spec(trains_per_day: float, days_per_year: float, prefix: Loc = ("traffic",)) -> Traffic:
-    with at(prefix):
-        return Traffic(trains_per_day=trains_per_day, pantographs_per_train=1, days_per_year=days_per_year)
+def traffic_from_spec(
+    trains_per_day: float,
+    days_per_year: float,
+    prefix: Loc = ("traffic",),
+    passages_per_train: int = 1,
+    days_loc: Loc | None = None,
+) -> Traffic:
+    """The library's Traffic (which checks that the passages a year are a positive finite
+    number); errors under ``prefix``, ``days_per_year`` at ``days_loc`` (default under prefix)
+    and ``pantographs_per_train`` at the request's ``passages_per_train``."""
+
+    def rename(loc: Loc) -> Loc:
+        if loc[:1] == ("pantographs_per_train",):
+            return ("passages_per_train",)
+        if loc[:1] == ("days_per_year",) and days_loc is not None:
+            return days_loc
+        return (*prefix, *loc)
+
+    with at((), rename):
+        return Traffic(
+            trains_per_day=trains_per_day, pantographs_per_train=passages_per_train, days_per_year=days_per_year
+        )
 
 
 def train_types_from_request(req: AssessmentRequest) -> tuple[TrainType, ...]:
@@ -260,20 +279,43 @@ def train_types_from_request(req: AssessmentRequest) -> tuple[TrainType, ...]:
         for i, spec in enumerate(traffic.types):
             if spec.name in names[:i]:
                 raise SpecError(("traffic", "types", i, "name"), f"duplicate train type name {spec.name!r}")
-            out.append(train_type(spec.name, spec.train, spec.trains_per_day, ("traffic", "types", i)))
+            out.append(
+                train_type(
+                    spec.name,
+                    spec.train,
+                    spec.trains_per_day,
+                    ("traffic", "types", i),
+                    days_per_year=traffic.days_per_year,
+                )
+            )
         return tuple(out)
     if req.train is None:
         raise SpecError(("train",), "required with traffic.trains_per_day (or give a mix as traffic.types)")
     if traffic.trains_per_day is None:
         raise SpecError(("traffic", "trains_per_day"), "required with train (or give a mix as traffic.types)")
-    return (train_type("train", req.train, traffic.trains_per_day, ("traffic",), train_prefix=("train",)),)
+    return (
+        train_type(
+            "train",
+            req.train,
+            traffic.trains_per_day,
+            ("traffic",),
+            train_prefix=("train",),
+            days_per_year=traffic.days_per_year,
+        ),
+    )
 
 
 def train_type(
-    name: str, spec: TrainSpec, trains_per_day: float, prefix: Loc, train_prefix: Loc | None = None
+    name: str,
+    spec: TrainSpec,
+    trains_per_day: float,
+    prefix: Loc,
+    train_prefix: Loc | None = None,
+    days_per_year: float = 365.0,
 ) -> TrainType:
     train_loc = train_prefix if train_prefix is not None else (*prefix, "train")
     train = train_from_spec(spec, train_loc)
+    traffic_from_spec(trains_per_day, days_per_year, prefix, days_loc=("traffic", "days_per_year"))
 
     def rename(loc: Loc) -> Loc:
         if loc and loc[0] == "speed_sigma_m_s":

@@ -348,3 +348,45 @@ def test_the_one_train_request_is_a_one_type_mix() -> None:
     b = assessment_from_request(AssessmentRequest.model_validate(new))
     assert a == b
     assert a.traffic[0].speed_scatter_m_s == pytest.approx(2.0 / 3.6) and a.ensemble.members == 32
+
+
+# --- reliability issue: degenerate traffic, rainflow ties, overflow, field paths, ignored inputs --
+
+
+def _loc_of(r: Any) -> list[Any]:
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"]
+    assert len(detail) >= 1 and all(d["msg"] for d in detail), detail
+    return list(detail[0]["loc"])
+
+
+@pytest.mark.parametrize(
+    ("traffic", "passages_per_train", "loc"),
+    [
+        ({"trains_per_day": 1e-200, "days_per_year": 1e-200}, 1, ["body", "traffic", "trains_per_day"]),
+        ({"trains_per_day": 1e306, "days_per_year": 366}, 16, ["body", "traffic", "trains_per_day"]),
+    ],
+)
+def test_fatigue_traffic_whose_passages_a_year_underflow_answers_422(
+    client: TestClient, traffic: dict[str, float], passages_per_train: int, loc: list[Any]
+) -> None:
+    payload = {"force_n": [0, 100, 0], "traffic": traffic, "passages_per_train": passages_per_train}
+    r = client.post("/v1/fatigue", json=payload)
+    assert _loc_of(r) == loc
+    assert "passages a year" in r.json()["detail"][0]["msg"]
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [
+        {"train": {"speed_kmh": 300}, "traffic": {"trains_per_day": 1e-200, "days_per_year": 1e-200}},
+        {"traffic": {"types": [{**MIX["types"][0], "trains_per_day": 1e-200}], "days_per_year": 1e-200}},
+    ],
+)
+def test_assessment_traffic_whose_passages_a_year_underflow_answers_422_at_submission(
+    client: TestClient, payload: dict[str, Any]
+) -> None:
+    r = client.post("/v1/assessments", json=payload)
+    loc = _loc_of(r)
+    assert loc[:2] == ["body", "traffic"] and loc[-1] == "trains_per_day", loc
+    assert client.get("/health").json()["queued"] == 0  # nothing was queued

@@ -60,8 +60,9 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
     setup = fatigue_from_spec(req.fatigue)
     traffic: Traffic | None = None
     if req.traffic is not None:
-        traffic = traffic_from_spec(req.traffic.trains_per_day, req.traffic.days_per_year)
-        traffic = Traffic(traffic.trains_per_day, req.passages_per_train, traffic.days_per_year)
+        traffic = traffic_from_spec(
+            req.traffic.trains_per_day, req.traffic.days_per_year, passages_per_train=req.passages_per_train
+        )
     common = {
         "curve": setup.curve,
         "mean_stress": setup.mean_stress,
