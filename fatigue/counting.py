@@ -15,7 +15,10 @@ Residue treatments (``residue=``)
     ASTM E1049-85 as published: every range left open is a half cycle (count 0.5). Right for a
     single, non-repeating history.
 ``"drop"``
-    Closed cycles only; the residue is discarded (unconservative, for comparison).
+    Closed cycles only; the residue is discarded (unconservative, for comparison). Closed means
+    closed by the four-point rule (pyLife, fatpack): a range that ties with the one containing the
+    start point is closed, where ASTM's start-point rule would count two half cycles
+    (``[0, 1, 0, 1]`` closes one cycle of range 1).
 ``"repeat"``
     The history is one passage of a sequence that repeats (passage after passage). The cycles per
     passage are those of the periodic signal: the reversals are rotated to start at the absolute
@@ -172,6 +175,50 @@ def _closed(rows: NDArray[np.float64]) -> NDArray[np.float64]:
     return rows[rows[:, _CNT] == 1.0]
 
 
+def _four_point_closed(points: Sequence[float]) -> NDArray[np.float64]:
+    """Closed cycles of alternating points by the four-point rule, rows (range, mean, 1, i0, i1).
+
+    For four consecutive points A, B, C, D still open, (B, C) is a closed cycle when
+    ``|B - C| <= |A - B|`` and ``|B - C| <= |C - D|`` (ties close, as in ASTM E1049-85 5.4.4 step 4,
+    "X >= Y"); B and C are then removed and A, D checked again. This is the rule of pyLife's and
+    fatpack's counters; unlike ASTM's three-point rule it has no start-point exception, so a range
+    that ties with the one containing the start point is still closed.
+    """
+    stack: list[int] = []
+    out: list[tuple[float, float, float, float, float]] = []
+    for i in range(len(points)):
+        stack.append(i)
+        while len(stack) >= 4:
+            a, b, c, d = (points[j] for j in stack[-4:])
+            inner = abs(b - c)
+            if inner > abs(a - b) or inner > abs(c - d):
+                break
+            out.append((inner, 0.5 * (b + c), 1.0, float(stack[-3]), float(stack[-2])))
+            del stack[-3:-1]
+    return np.array(out, dtype=np.float64).reshape(-1, 5)
+
+
+def _closed_with_ties(closed: NDArray[np.float64], chain: Sequence[float]) -> NDArray[np.float64]:
+    """All closed cycles: those ASTM's three-point rule closed (``closed``) and those the four-point
+    rule closes in ``chain``, the points ASTM left open (its half cycles, in order).
+
+    Every ASTM closed cycle satisfies the four-point rule (its neighbouring ranges on the stack are
+    no smaller), and removing a closed cycle does not change which others close, so the two
+    together are the four-point count of the whole history. They differ only on ties with a range
+    that contains the start point, which ASTM counts as half cycles (same damage with
+    ``residue="half"``, but lost with ``residue="drop"``).
+    """
+    return np.concatenate([closed, _four_point_closed(chain)])
+
+
+def _half_chain(rows: NDArray[np.float64], points: NDArray[np.float64]) -> list[float]:
+    """The points of the half cycles of an ASTM count, in order (they form one chain)."""
+    halves = rows[rows[:, _CNT] == 0.5]
+    if not halves.shape[0]:
+        return []
+    return [float(points[int(halves[0, _I0])]), *(float(points[int(i)]) for i in halves[:, _I1])]
+
+
 def _count_periodic(reversals: NDArray[np.float64]) -> NDArray[np.float64]:
     """Cycles per period of a history repeated end to end, as rows (range, mean, count, -, -).
 
@@ -210,7 +257,7 @@ def count_cycles(history: ArrayLike, residue: Residue = "half") -> Cycles:
         return _as_cycles(_count_periodic(rev), "repeat")
     rows = _extract(rev.tolist())
     if residue == "drop":
-        rows = _closed(rows)
+        rows = _closed_with_ties(_closed(rows), _half_chain(rows, rev))
     return _as_cycles(rows, residue)
 
 
@@ -282,15 +329,12 @@ class RainflowCounter:
         if residue == "half":
             return _as_cycles(rows, "half")
         closed = _closed(rows)
-        if residue == "drop":
-            return _as_cycles(closed, "drop")
-        # repeat: closed cycles + the cycles of the residue chain repeated end to end.
-        halves = final[final[:, _CNT] == 0.5]
-        if halves.shape[0]:
-            tail = [run[int(halves[0, _I0])], *(run[int(i)] for i in halves[:, _I1])]
-        else:
-            tail = run
+        # the chain of every point left open: half cycles already emitted, then the final residue
+        tail = _half_chain(final, np.asarray(run, dtype=np.float64)) or run
         chain = np.asarray([*self._chain_head, *tail], dtype=np.float64)
+        if residue == "drop":
+            return _as_cycles(_closed_with_ties(closed, chain.tolist()), "drop")
+        # repeat: closed cycles + the cycles of the residue chain repeated end to end.
         return _as_cycles(np.concatenate([closed, _count_periodic(chain)]), "repeat")
 
 

@@ -390,3 +390,17 @@ def test_assessment_traffic_whose_passages_a_year_underflow_answers_422_at_submi
     loc = _loc_of(r)
     assert loc[:2] == ["body", "traffic"] and loc[-1] == "trains_per_day", loc
     assert client.get("/health").json()["queued"] == 0  # nothing was queued
+
+
+def test_fatigue_drop_residue_keeps_cycles_that_tie_with_the_start(client: TestClient) -> None:
+    r = client.post("/v1/fatigue", json={"force_n": [0, 1, 0, 1], "residue": "drop"})
+    assert r.status_code == 200, r.text
+    assert r.json()["cycles"] == {"ranges": [1.0], "means": [0.5], "counts": [1.0]}
+    peaks = [100.0 + (200.0 if i % 2 == 0 else -200.0) for i in range(400)]  # a sine at its peaks
+    out = {}
+    for residue in ("drop", "half"):
+        r = client.post("/v1/fatigue", json={"force_n": peaks, "residue": residue})
+        assert r.status_code == 200, r.text
+        out[residue] = r.json()["damage_per_passage"]
+    assert out["drop"] == pytest.approx(199 * 32 / 2e6, rel=1e-12)  # 199 closed cycles of 200 N (was 0)
+    assert out["half"] == pytest.approx(199.5 * 32 / 2e6, rel=1e-12)
