@@ -104,18 +104,51 @@ def _curve(value: SNCurve | str) -> SNCurve:
     raise ValueError(f"curve: expected an SNCurve or a preset name, got {value!r}")
 
 
+def _overflow(field: str, what: str, curve: SNCurve, sf_load: float) -> ValueError:
+    """The error for a load whose damage leaves the float range, in words a user can act on."""
+    factor = f" times safety_factor_load {sf_load:g}" if sf_load != 1.0 else ""
+    return ValueError(
+        f"{field}: {what}{factor} overflows a float against the knee amplitude {curve.knee_amplitude:g} "
+        f"{curve.amplitude_unit} of curve {curve.name!r}: check the units of the loads and of the curve"
+    )
+
+
 def damage_per_cycle(
     cycles: Cycles,
     curve: SNCurve,
     mean_stress: MeanStressCorrection | None = None,
     *,
     safety_factor_load: float = 1.0,
+    field: str = "ranges",
 ) -> NDArray[np.float64]:
-    """Miner damage of each counted cycle: ``n_i / N(Sa_eq,i)`` (cycles in the curve's unit)."""
+    """Miner damage of each counted cycle: ``n_i / N(Sa_eq,i)`` (cycles in the curve's unit).
+
+    A cycle with count 0 does exactly no damage (its amplitude is not evaluated). A damage, or a
+    factored load, beyond the float range raises ``ValueError`` naming ``field`` (the input the
+    cycles come from) instead of returning ``inf`` or NaN.
+    """
     sf = check_at_least("safety_factor_load", safety_factor_load, 1.0)
     ms = _mean_stress(mean_stress)
-    sa_eq = ms.equivalent_amplitude(cycles.amplitudes * sf, cycles.means * sf)
-    return cycles.counts * curve.damage_per_cycle(sa_eq)
+    out = np.zeros(len(cycles))
+    used = cycles.counts > 0.0
+    if not used.any():
+        return out
+    with np.errstate(over="ignore", invalid="ignore"):
+        sa = cycles.amplitudes[used] * sf
+        sm = cycles.means[used] * sf
+    if not (np.isfinite(sa).all() and np.isfinite(sm).all()):
+        raise _overflow(field, "a cycle's amplitude or mean", curve, sf)
+    with np.errstate(over="ignore", invalid="ignore"):
+        sa_eq = ms.equivalent_amplitude(sa, sm)
+    if not np.isfinite(sa_eq).all():
+        raise _overflow(field, f"the {ms.method} equivalent amplitude of a cycle", curve, sf)
+    with np.errstate(over="ignore"):
+        d = cycles.counts[used] * curve.damage_per_cycle(sa_eq)
+    if not np.isfinite(d).all():
+        i = int(np.flatnonzero(~np.isfinite(d))[0])
+        raise _overflow(field, f"the damage of a cycle of amplitude {sa[i] / sf:g} {curve.amplitude_unit}", curve, sf)
+    out[used] = d
+    return out
 
 
 def miner_damage(
@@ -124,10 +157,16 @@ def miner_damage(
     mean_stress: MeanStressCorrection | None = None,
     *,
     safety_factor_load: float = 1.0,
+    field: str = "ranges",
 ) -> float:
-    """Palmgren-Miner damage sum of the cycles (additive: blocks can be summed)."""
-    d = damage_per_cycle(cycles, curve, mean_stress, safety_factor_load=safety_factor_load)
-    return float(d.sum())
+    """Palmgren-Miner damage sum of the cycles (additive: blocks can be summed); a sum beyond the
+    float range raises ``ValueError`` naming ``field``."""
+    d = damage_per_cycle(cycles, curve, mean_stress, safety_factor_load=safety_factor_load, field=field)
+    with np.errstate(over="ignore"):
+        total = float(d.sum())
+    if not math.isfinite(total):
+        raise _overflow(field, "the damage sum of the cycles", curve, safety_factor_load)
+    return total
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,6 +199,28 @@ class FatigueAssessment:
     notes: tuple[str, ...]
 
 
+def _life(d: float, sf_life: float, traffic: Traffic | None, field: str) -> tuple[float, float | None]:
+    """Passages and years to failure; ``inf`` only for no damage. A life beyond the float range
+    raises ``ValueError`` (naming ``field``, or ``trains_per_day`` for the years)."""
+    if d == 0.0:
+        return math.inf, None if traffic is None else math.inf
+    passages = 1.0 / d / sf_life
+    if not math.isfinite(passages):
+        raise ValueError(
+            f"{field}: the damage per passage {d:g} is so small that its life in passages overflows a float "
+            "(loads far below the curve's knee amplitude: check the units of the loads and of the curve)"
+        )
+    if traffic is None:
+        return passages, None
+    years = passages / traffic.passages_per_year
+    if not math.isfinite(years):
+        raise ValueError(
+            f"trains_per_day: {passages:g} passages to failure at {traffic.passages_per_year:g} passages a year "
+            "is a life in years beyond the range of a float"
+        )
+    return passages, years
+
+
 def _assess(
     fibre_cycles: dict[Fibre, Cycles],
     curve: SNCurve,
@@ -167,15 +228,15 @@ def _assess(
     sf_load: float,
     sf_life: float,
     traffic: Traffic | None,
+    field: str,
 ) -> FatigueAssessment:
     damage: dict[str, float] = {}
     for fibre, cyc in fibre_cycles.items():
-        damage[fibre] = miner_damage(cyc, curve, ms, safety_factor_load=sf_load)
+        damage[fibre] = miner_damage(cyc, curve, ms, safety_factor_load=sf_load, field=field)
     critical: Fibre = max(fibre_cycles, key=lambda f: damage[f])  # first one on a tie
     cycles = fibre_cycles[critical]
     d = damage[critical]
-    passages = 1.0 / (d * sf_life) if d > 0.0 else math.inf
-    years = None if traffic is None else passages / traffic.passages_per_year
+    passages, years = _life(d, sf_life, traffic, field)
 
     notes: list[str] = []
     if curve.illustrative:
@@ -184,14 +245,17 @@ def _assess(
             "curve exists): the life is an order of magnitude, not a design value."
         )
     if curve.miner == "original":
-        sa_eq = ms.equivalent_amplitude(cycles.amplitudes * sf_load, cycles.means * sf_load)
+        used = cycles.counts > 0.0  # the damage above was finite on these, so is their amplitude
+        sa_eq = ms.equivalent_amplitude(cycles.amplitudes[used] * sf_load, cycles.means[used] * sf_load)
         below = sa_eq < curve.knee_amplitude
         if below.any():
             notes.append(
-                f"Miner original: {float(cycles.counts[below].sum()):g} cycle(s) below the knee amplitude do no damage."
+                f"Miner original: {float(cycles.counts[used][below].sum()):g} cycle(s) below the knee amplitude "
+                "do no damage."
             )
     if ms.method in ("swt", "walker"):
-        slack = (cycles.means + cycles.ranges / 2.0) <= 0.0
+        with np.errstate(over="ignore", invalid="ignore"):
+            slack = (cycles.means + cycles.ranges / 2.0) <= 0.0
         if slack.any():
             notes.append(
                 f"{ms.method}: {float(cycles.counts[slack].sum()):g} cycle(s) with a maximum <= 0 do no damage."
@@ -266,7 +330,18 @@ def assess_history(
             raise ValueError(f"section: required with the stress-based curve {c.name!r} (e.g. Section.stranded_wire())")
         if not isinstance(section, Section):
             raise ValueError(f"section: expected a Section, got {section!r}")
-        stresses = section.fibre_stresses_mpa(force, moment_nm)
+        with np.errstate(over="ignore", invalid="ignore"):
+            stresses = section.fibre_stresses_mpa(force, moment_nm)
+            for field, part in (
+                ("force_n", section.axial_stress_mpa(force)),
+                ("moment_nm", None if moment_nm is None else section.bending_stress_mpa(np.asarray(moment_nm))),
+                ("force_n", np.concatenate(list(stresses.values()))),
+            ):
+                if part is not None and not np.isfinite(part).all():
+                    raise ValueError(
+                        f"{field}: the stress at the fitting overflows a float (section {section.description or ''}"
+                        f" of area {section.area_m2:g} m^2): check the units of the loads and of the section"
+                    )
         histories = (
             {"axial": stresses["axial"]}
             if moment_nm is None
@@ -276,7 +351,7 @@ def assess_history(
             }
         )
     fibre_cycles = {f: count_cycles(h, residue) for f, h in histories.items()}
-    return _assess(fibre_cycles, c, ms, sf_load, sf_life, traffic)
+    return _assess(fibre_cycles, c, ms, sf_load, sf_life, traffic, "force_n")
 
 
 def assess_cycles(
@@ -301,4 +376,4 @@ def assess_cycles(
     m = np.zeros_like(r) if means is None else as_float_1d("means", means, allow_empty=True)
     n = as_float_1d("counts", counts, allow_empty=True)
     cycles = Cycles(r, m, n, "user")
-    return _assess({"given": cycles}, c, ms, sf_load, sf_life, traffic)
+    return _assess({"given": cycles}, c, ms, sf_load, sf_life, traffic, "ranges")

@@ -19,11 +19,18 @@ probabilities), so ``sigma_log10(N) = log10(T_N) / (2 z_0.9)``, and the curve is
     N_D,P = N_D * T_N ** (z_P / (2 z_0.9)),   z_P = Phi^-1(P)
 
 P = 50 % (default) gives the median curve; T_N = 1 (default) means no scatter.
+
+Range of floats: ``N_D,P`` is computed in log space (``log10 N_D + log10 T_N z_P / (2 z_0.9)``),
+so a large scatter at an extreme probability does not overflow or underflow on the way; a curve
+whose ``N_D,P`` itself is outside the normal float range is rejected (``ValueError`` naming
+``scatter_tn``). The damage of a cycle is evaluated in log space where the direct product would
+leave the float range; it is ``inf`` only where the damage itself exceeds the largest float.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, replace
 from statistics import NormalDist
 from typing import Literal, get_args
@@ -42,6 +49,8 @@ AmplitudeUnit = Literal["MPa", "N"]
 _MINER: tuple[str, ...] = get_args(MinerVariant)
 _UNITS: tuple[str, ...] = get_args(AmplitudeUnit)
 _Z90 = NormalDist().inv_cdf(0.9)
+_LOG10_MAX = math.log10(sys.float_info.max)
+_LOG10_MIN = math.log10(sys.float_info.min)  # smallest normal float: 1/N_D,P stays finite
 
 
 @dataclass(frozen=True)
@@ -101,6 +110,13 @@ class SNCurve:
             "failure_probability",
             check_open_unit("failure_probability", self.failure_probability),
         )
+        log_nd = self.log10_knee_cycles_at_probability
+        if not _LOG10_MIN <= log_nd <= _LOG10_MAX:
+            raise ValueError(
+                f"scatter_tn: T_N = {self.scatter_tn:g} at failure_probability = {self.failure_probability:g} "
+                f"shifts the knee to N_D,P = 10^{log_nd:.1f} cycles, outside the range of a float "
+                "(a scatter or a probability this extreme describes no usable curve)"
+            )
         if not isinstance(self.illustrative, bool):
             raise ValueError("illustrative: must be a bool")
         if not isinstance(self.provenance, str):
@@ -119,26 +135,56 @@ class SNCurve:
         return self.k2
 
     @property
+    def _life_exponent(self) -> float:
+        """z_P / (2 z_0.9): the power of T_N that shifts N to ``failure_probability``."""
+        return NormalDist().inv_cdf(self.failure_probability) / (2.0 * _Z90)
+
+    @property
     def life_factor(self) -> float:
-        """N at ``failure_probability`` divided by the median N (1 at P = 50 % or T_N = 1)."""
-        z = NormalDist().inv_cdf(self.failure_probability)
-        return float(self.scatter_tn ** (z / (2.0 * _Z90)))
+        """N at ``failure_probability`` divided by the median N (1 at P = 50 % or T_N = 1);
+        ``inf`` or 0 where the factor alone leaves the float range (N_D,P may not: it is
+        computed in log space)."""
+        try:
+            return float(self.scatter_tn**self._life_exponent)
+        except OverflowError:
+            return math.inf
+
+    @property
+    def log10_knee_cycles_at_probability(self) -> float:
+        """log10 N_D,P, computed without leaving the float range."""
+        return math.log10(self.knee_cycles) + math.log10(self.scatter_tn) * self._life_exponent
 
     @property
     def knee_cycles_at_probability(self) -> float:
-        """N_D,P: the knee's cycle number shifted to ``failure_probability``."""
-        return self.knee_cycles * self.life_factor
+        """N_D,P: the knee's cycle number shifted to ``failure_probability`` (a normal float,
+        checked when the curve is made)."""
+        direct = self.knee_cycles * self.life_factor
+        if sys.float_info.min <= direct < math.inf:
+            return direct
+        return float(10.0**self.log10_knee_cycles_at_probability)
 
     def damage_per_cycle(self, amplitude: ArrayLike) -> NDArray[np.float64]:
-        """Damage 1/N(Sa) of one cycle at each amplitude (0 below the knee for Miner original)."""
+        """Damage 1/N(Sa) of one cycle at each amplitude (0 below the knee for Miner original;
+        ``inf`` where the damage exceeds the largest float, see the module docstring)."""
         sa = np.asarray(amplitude, dtype=np.float64)
         if not np.isfinite(sa).all() or (sa < 0).any():
             raise ValueError("amplitude: must be finite and >= 0")
         ratio = sa / self.knee_amplitude
         above = ratio >= 1.0
         k2 = self.slope_below_knee
-        below = np.zeros_like(ratio) if math.isinf(k2) else np.power(ratio, k2)
-        return np.where(above, np.power(ratio, self.k1), below) / self.knee_cycles_at_probability
+        nd = self.knee_cycles_at_probability
+        with np.errstate(over="ignore", under="ignore"):
+            below = np.zeros_like(ratio) if math.isinf(k2) else np.power(ratio, k2)
+            d = np.asarray(np.where(above, np.power(ratio, self.k1), below) / nd, dtype=np.float64)
+        # where the power left the float range (inf, or 0 for a nonzero amplitude with a finite
+        # slope) or the division lost digits, evaluate in log space instead
+        slope = np.where(above, self.k1, k2)
+        redo = (ratio > 0.0) & np.isfinite(slope) & ~((d >= sys.float_info.min) & (d < math.inf))
+        if redo.any():
+            with np.errstate(over="ignore", under="ignore"):
+                log10_d = slope[redo] * np.log10(ratio[redo]) - self.log10_knee_cycles_at_probability
+                d[redo] = np.power(10.0, log10_d)
+        return d
 
     def cycles_to_failure(self, amplitude: ArrayLike) -> NDArray[np.float64]:
         """N(Sa) at ``failure_probability`` (``inf`` where a cycle does no damage)."""

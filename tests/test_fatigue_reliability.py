@@ -3,12 +3,23 @@
 from __future__ import annotations
 
 import math
+from statistics import NormalDist
 
 import numpy as np
 import pytest
 import rainflow
 
-from fatigue import RainflowCounter, SNCurve, Traffic, assess_history, count_cycles, miner_damage, preset_curve
+from fatigue import (
+    RainflowCounter,
+    Section,
+    SNCurve,
+    Traffic,
+    assess_cycles,
+    assess_history,
+    count_cycles,
+    miner_damage,
+    preset_curve,
+)
 
 LOAD = "illustrative-dropper-load-k5"
 
@@ -115,3 +126,62 @@ def test_half_damage_is_unchanged_by_the_tie_rule() -> None:
         x = rng.integers(-3, 4, int(rng.integers(3, 80))).astype(float)
         ref = sum(n * ELEMENTARY.damage_per_cycle(r / 2.0).item() for r, n in rainflow.count_cycles(x))
         assert miner_damage(count_cycles(x, "half"), ELEMENTARY) == pytest.approx(ref, rel=1e-12, abs=1e-300)
+
+
+# --- item 11: no inf or NaN where a number is due ---------------------------------------------------
+
+Z90 = NormalDist().inv_cdf(0.9)
+
+
+def _log10_knee(knee_cycles: float, tn: float, p: float) -> float:
+    """log10 N_D,P = log10 N_D + log10 T_N z_P / (2 z_0.9), by hand."""
+    return math.log10(knee_cycles) + math.log10(tn) * NormalDist().inv_cdf(p) / (2.0 * Z90)
+
+
+def test_a_damage_beyond_the_float_range_names_the_history() -> None:
+    with pytest.raises(ValueError, match=r"^force_n: the damage of a cycle of amplitude 5e\+299 N overflows.*units"):
+        assess_history([0.0, 1e300, 0.0], curve=LOAD)
+    with pytest.raises(ValueError, match=r"^force_n: .*safety_factor_load 1e\+300 overflows"):
+        assess_history([0.0, 100.0, 0.0], curve=LOAD, safety_factor_load=1e300)
+    stress = preset_curve("illustrative-dropper-wire-stress-k5")
+    with pytest.raises(ValueError, match=r"^force_n: the stress at the fitting overflows"):
+        assess_history([0.0, 1e308, 0.0], curve=stress, section=Section(area_m2=1e-6))
+    with pytest.raises(ValueError, match=r"^ranges: .*overflows"):
+        assess_cycles([1e300], None, [1.0], curve=LOAD)
+
+
+def test_a_zero_count_does_exactly_no_damage() -> None:
+    res = assess_cycles([1e300], None, [0.0], curve=LOAD)
+    assert res.damage_per_passage == 0.0 and res.infinite_life and math.isinf(res.passages_to_failure)
+    one = assess_cycles([200.0], None, [1.0], curve=LOAD).damage_per_passage
+    both = assess_cycles([1e300, 200.0], [5e307, 0.0], [0.0, 1.0], curve=LOAD, mean_stress="swt")
+    assert both.damage_per_passage == pytest.approx(one, rel=1e-15)  # amplitude 100 N at the knee: 1/2e6
+    assert one == pytest.approx(1 / 2e6, rel=1e-15)
+
+
+def test_knee_cycles_at_a_probability_are_computed_in_log_space() -> None:
+    # T_N^(z/2z90) underflows (1e-435) but N_D,P = 1e300 * 1e-435 = 1e-135 is a float: finite damage
+    c = SNCurve("s", 100.0, 1e300, 5.0, amplitude_unit="N", scatter_tn=1e300, failure_probability=1e-4)
+    log_nd = _log10_knee(1e300, 1e300, 1e-4)
+    assert log_nd == pytest.approx(-135.2, abs=0.1)
+    assert c.knee_cycles_at_probability == pytest.approx(10.0**log_nd, rel=1e-9)
+    d = assess_history([0.0, 100.0, 0.0], curve=c).damage_per_passage  # one cycle of 50 N: Haibach k2 = 9
+    assert d == pytest.approx(10.0 ** (9 * math.log10(0.5) - log_nd), rel=1e-9)  # 1.95e132
+    # the factor overflows (1e435) but N_D,P = 1e-300 * 1e435 = 1e135 does not
+    c = SNCurve("s", 100.0, 1e-300, 5.0, amplitude_unit="N", scatter_tn=1e300, failure_probability=0.9999)
+    assert c.knee_cycles_at_probability == pytest.approx(10.0 ** _log10_knee(1e-300, 1e300, 0.9999), rel=1e-9)
+
+
+def test_knee_cycles_beyond_the_float_range_name_the_scatter() -> None:
+    with pytest.raises(ValueError, match=r"^scatter_tn: .*N_D,P = 10\^-738\.3 cycles, outside the range of a float"):
+        SNCurve("s", 100.0, 2e6, 5.0, amplitude_unit="N", scatter_tn=1e300, failure_probability=1e-10)
+
+
+def test_a_life_beyond_the_float_range_is_an_error_not_a_null() -> None:
+    tiny = SNCurve("t", 100.0, 1e300, 5.0, miner="elementary", amplitude_unit="N")
+    with pytest.raises(ValueError, match=r"^ranges: the damage per passage .* overflows a float"):
+        assess_cycles([2e-2], None, [1.0], curve=tiny)  # D = 1e-20 / 1e300: a subnormal float
+    res = assess_cycles([200.0], None, [1.0], curve=tiny)
+    assert res.passages_to_failure == pytest.approx(1e300, rel=1e-12)
+    with pytest.raises(ValueError, match=r"^trains_per_day: .*beyond the range of a float"):
+        assess_cycles([200.0], None, [1.0], curve=tiny, traffic=Traffic(1e-10, 1, 1.0))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -404,3 +405,48 @@ def test_fatigue_drop_residue_keeps_cycles_that_tie_with_the_start(client: TestC
         out[residue] = r.json()["damage_per_passage"]
     assert out["drop"] == pytest.approx(199 * 32 / 2e6, rel=1e-12)  # 199 closed cycles of 200 N (was 0)
     assert out["half"] == pytest.approx(199.5 * 32 / 2e6, rel=1e-12)
+
+
+CUSTOM_N = {"amplitude_unit": "N", "knee_amplitude": 100.0, "knee_cycles": 2e6, "k1": 5.0}
+
+
+@pytest.mark.parametrize(
+    ("payload", "loc", "words"),
+    [
+        ({"force_n": [0, 1e300, 0]}, ["body", "force_n"], "check the units"),
+        ({"cycles": {"ranges": [1e300], "counts": [1]}}, ["body", "cycles", "ranges"], "check the units"),
+        (
+            {
+                "force_n": [0, 100, 0],
+                "fatigue": {"curve": {**CUSTOM_N, "scatter_tn": 1e300, "failure_probability": 1e-10}},
+            },
+            ["body", "fatigue", "curve", "scatter_tn"],
+            "outside the range of a float",
+        ),
+    ],
+)
+def test_fatigue_overflow_answers_422_naming_the_field(
+    client: TestClient, payload: dict[str, Any], loc: list[Any], words: str
+) -> None:
+    r = client.post("/v1/fatigue", json=payload)
+    assert _loc_of(r) == loc
+    assert words in r.json()["detail"][0]["msg"]
+
+
+def test_fatigue_extreme_but_representable_inputs_answer_numbers(client: TestClient) -> None:
+    r = client.post("/v1/fatigue", json={"cycles": {"ranges": [1e300, 200.0], "counts": [0, 1]}})
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["damage_per_passage"] == pytest.approx(1 / 2e6, rel=1e-15)  # the zero count does nothing
+    r = client.post("/v1/fatigue", json={"cycles": {"ranges": [1e300], "counts": [0]}})
+    assert r.status_code == 200, r.text
+    assert (r.json()["damage_per_passage"], r.json()["infinite_life"]) == (0.0, True)
+    curve = {**CUSTOM_N, "knee_cycles": 1e300, "scatter_tn": 1e300, "failure_probability": 1e-4}
+    r = client.post("/v1/fatigue", json={"force_n": [0, 100, 0], "fatigue": {"curve": curve}})
+    assert r.status_code == 200, r.text
+    from statistics import NormalDist
+
+    log_nd = 300.0 + 300.0 * NormalDist().inv_cdf(1e-4) / (2.0 * NormalDist().inv_cdf(0.9))  # N_D,P = 1e-135
+    out = r.json()
+    assert out["damage_per_passage"] == pytest.approx(10.0 ** (9 * math.log10(0.5) - log_nd), rel=1e-9)
+    assert out["passages_to_failure"] == pytest.approx(10.0 ** (log_nd - 9 * math.log10(0.5)), rel=1e-9)
