@@ -113,22 +113,8 @@ def _overflow(field: str, what: str, curve: SNCurve, sf_load: float) -> ValueErr
     )
 
 
-def damage_per_cycle(
-    cycles: Cycles,
-    curve: SNCurve,
-    mean_stress: MeanStressCorrection | None = None,
-    *,
-    safety_factor_load: float = 1.0,
-    field: str = "ranges",
-) -> NDArray[np.float64]:
-    """Miner damage of each counted cycle: ``n_i / N(Sa_eq,i)`` (cycles in the curve's unit).
-
-    A cycle with count 0 does exactly no damage (its amplitude is not evaluated). A damage, or a
-    factored load, beyond the float range raises ``ValueError`` naming ``field`` (the input the
-    cycles come from) instead of returning ``inf`` or NaN.
-    """
-    sf = check_at_least("safety_factor_load", safety_factor_load, 1.0)
-    ms = _mean_stress(mean_stress)
+def _damage(cycles: Cycles, curve: SNCurve, ms: MeanStressCorrection, sf: float, field: str) -> NDArray[np.float64]:
+    """Damage of each cycle, or ``ValueError`` naming ``field`` where it leaves the float range."""
     out = np.zeros(len(cycles))
     used = cycles.counts > 0.0
     if not used.any():
@@ -149,6 +135,35 @@ def damage_per_cycle(
         raise _overflow(field, f"the damage of a cycle of amplitude {sa[i] / sf:g} {curve.amplitude_unit}", curve, sf)
     out[used] = d
     return out
+
+
+def damage_per_cycle(
+    cycles: Cycles,
+    curve: SNCurve,
+    mean_stress: MeanStressCorrection | None = None,
+    *,
+    safety_factor_load: float = 1.0,
+    field: str = "ranges",
+) -> NDArray[np.float64]:
+    """Miner damage of each counted cycle: ``n_i / N(Sa_eq,i)`` (cycles in the curve's unit).
+
+    A cycle with count 0 does exactly no damage (its amplitude is not evaluated). A damage, or a
+    factored load, beyond the float range raises ``ValueError`` naming ``field`` (the input the
+    cycles come from), or ``safety_factor_load`` when the unfactored loads stay in range, instead
+    of returning ``inf`` or NaN.
+    """
+    sf = check_at_least("safety_factor_load", safety_factor_load, 1.0)
+    ms = _mean_stress(mean_stress)
+    try:
+        return _damage(cycles, curve, ms, sf, field)
+    except ValueError:
+        if sf == 1.0:
+            raise
+        _damage(cycles, curve, ms, 1.0, field)  # raises if the loads themselves are out of range
+        raise ValueError(
+            f"safety_factor_load: {sf:g} times the loads takes the damage of a cycle beyond the range of a "
+            "float (the unfactored loads are within it): use a realistic factor"
+        ) from None
 
 
 def miner_damage(

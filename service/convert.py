@@ -222,7 +222,7 @@ def fatigue_from_spec(spec: FatigueSpec, prefix: Loc = ("fatigue",)) -> FatigueS
     use_moments = False
     if curve.amplitude_unit == "MPa":
         sec = spec.section
-        with at((*prefix, "section")):
+        with at((*prefix, "section"), lambda loc: ("area_mm2",) if loc == ("area_m2",) else loc):
             if sec.bending == "stranded-wire":
                 section = Section.stranded_wire(
                     area_m2=sec.area_mm2 * 1e-6, stress_concentration=sec.stress_concentration

@@ -15,7 +15,10 @@ PANTOGRAPH_PRESETS = ("en50318-2002", "illustrative-3-mass")
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """Request models: no unknown fields, and every number finite (JSON ``NaN``, ``Infinity`` and
+    ``1e400``, which parses to infinity, answer 422 "finite number" at the field)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 # --- line -----------------------------------------------------------------------------------
@@ -261,7 +264,7 @@ class AssessmentRequest(Strict):
     """A dropper-fatigue assessment of one line under its traffic: one train (``train`` with
     ``traffic.trains_per_day``) or a mix of train types (``traffic.types``)."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [EXAMPLE_ASSESSMENT]})
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [EXAMPLE_ASSESSMENT]})
 
     line: LineSpec = Field(default_factory=LineSpec)
     train: TrainSpec | None = Field(None, description="The one train (with traffic.trains_per_day)")
@@ -469,7 +472,7 @@ EXAMPLE_STUDY: dict[str, Any] = {
 class StudyRequest(Strict):
     """Every dropper's life as a function of speed, for one line (and optional line variants)."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [EXAMPLE_STUDY]})
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [EXAMPLE_STUDY]})
 
     line: LineSpec = Field(default_factory=LineSpec)
     train: StudyTrainSpec = Field(default_factory=StudyTrainSpec)

@@ -141,8 +141,8 @@ def _log10_knee(knee_cycles: float, tn: float, p: float) -> float:
 def test_a_damage_beyond_the_float_range_names_the_history() -> None:
     with pytest.raises(ValueError, match=r"^force_n: the damage of a cycle of amplitude 5e\+299 N overflows.*units"):
         assess_history([0.0, 1e300, 0.0], curve=LOAD)
-    with pytest.raises(ValueError, match=r"^force_n: .*safety_factor_load 1e\+300 overflows"):
-        assess_history([0.0, 100.0, 0.0], curve=LOAD, safety_factor_load=1e300)
+    with pytest.raises(ValueError, match=r"^force_n: the damage of a cycle of amplitude 5e\+299 N overflows"):
+        assess_history([0.0, 1e300, 0.0], curve=LOAD, safety_factor_load=1e10)  # out of range unfactored
     stress = preset_curve("illustrative-dropper-wire-stress-k5")
     with pytest.raises(ValueError, match=r"^force_n: the stress at the fitting overflows"):
         assess_history([0.0, 1e308, 0.0], curve=stress, section=Section(area_m2=1e-6))
@@ -185,3 +185,13 @@ def test_a_life_beyond_the_float_range_is_an_error_not_a_null() -> None:
     assert res.passages_to_failure == pytest.approx(1e300, rel=1e-12)
     with pytest.raises(ValueError, match=r"^trains_per_day: .*beyond the range of a float"):
         assess_cycles([200.0], None, [1.0], curve=tiny, traffic=Traffic(1e-10, 1, 1.0))
+
+
+# --- item 12: errors name the argument that is wrong ------------------------------------------------
+
+
+def test_an_overflow_caused_by_the_load_factor_names_the_load_factor() -> None:
+    with pytest.raises(ValueError, match=r"^safety_factor_load: 1e\+300 times the loads .*beyond the range"):
+        assess_history([0.0, 100.0, 0.0], curve=LOAD, safety_factor_load=1e300)
+    with pytest.raises(ValueError, match=r"^safety_factor_load: "):
+        assess_cycles([200.0], None, [1.0], curve=LOAD, safety_factor_load=1e300)

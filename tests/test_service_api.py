@@ -450,3 +450,82 @@ def test_fatigue_extreme_but_representable_inputs_answer_numbers(client: TestCli
     out = r.json()
     assert out["damage_per_passage"] == pytest.approx(10.0 ** (9 * math.log10(0.5) - log_nd), rel=1e-9)
     assert out["passages_to_failure"] == pytest.approx(10.0 ** (log_nd - 9 * math.log10(0.5)), rel=1e-9)
+
+
+GOODMAN_10 = {"mean_stress": {"method": "goodman", "ultimate": 10}}
+
+
+@pytest.mark.parametrize(
+    ("raw", "loc", "words"),
+    [
+        (  # mean 50 N >= ultimate 10 N: the ultimate is wrong, not the history
+            {"force_n": [0, 100, 0], "fatigue": GOODMAN_10},
+            ["body", "fatigue", "mean_stress", "ultimate"],
+            ">= ultimate",
+        ),
+        (
+            {"cycles": {"ranges": [10], "means": [50], "counts": [1]}, "fatigue": GOODMAN_10},
+            ["body", "fatigue", "mean_stress", "ultimate"],
+            ">= ultimate",
+        ),
+        (
+            {"force_n": [0, 100, 0], "fatigue": {"safety_factor_load": 1e300}},
+            ["body", "fatigue", "safety_factor_load"],
+            "beyond the range of a float",
+        ),
+        (
+            b'{"force_n": [0, 100, 0], "fatigue": {"safety_factor_load": 1e400}}',
+            ["body", "fatigue", "safety_factor_load"],
+            "finite number",
+        ),
+        (
+            b'{"force_n": [0, 100, 0], "fatigue": {"curve": "illustrative-dropper-wire-stress-k5",'
+            b' "section": {"area_mm2": 1e400}}}',
+            ["body", "fatigue", "section", "area_mm2"],
+            "finite number",
+        ),
+        (  # positive in mm^2, 0 in m^2: reported at the field sent, not at the library's area_m2
+            {
+                "force_n": [0, 100, 0],
+                "fatigue": {"curve": "illustrative-dropper-wire-stress-k5", "section": {"area_mm2": 1e-320}},
+            },
+            ["body", "fatigue", "section", "area_mm2"],
+            "> 0",
+        ),
+        (b'{"cycles": {"ranges": [1e400], "counts": [1]}}', ["body", "cycles", "ranges", 0], "finite number"),
+    ],
+)
+def test_fatigue_errors_point_to_the_request_field_sent(
+    client: TestClient, raw: dict[str, Any] | bytes, loc: list[Any], words: str
+) -> None:
+    if isinstance(raw, bytes):
+        r = client.post("/v1/fatigue", content=raw, headers={"content-type": "application/json"})
+    else:
+        r = client.post("/v1/fatigue", json=raw)
+    assert _loc_of(r) == loc
+    assert words in r.json()["detail"][0]["msg"], r.json()
+
+
+@pytest.mark.parametrize(
+    ("raw", "loc"),
+    [
+        (b'{"train": {"speed_kmh": NaN}, "traffic": {"trains_per_day": 100}}', ["body", "train", "speed_kmh"]),
+        (b'{"train": {"speed_kmh": -Infinity}, "traffic": {"trains_per_day": 100}}', ["body", "train", "speed_kmh"]),
+        (
+            b'{"traffic": {"types": [{"name": "a", "train": {"speed_kmh": NaN}, "trains_per_day": 10}]}}',
+            ["body", "traffic", "types", 0, "train", "speed_kmh"],
+        ),
+        (b'{"train": {"speed_kmh": 300}, "traffic": {"trains_per_day": 1e400}}', ["body", "traffic", "trains_per_day"]),
+        (
+            b'{"train": {"speed_kmh": 300}, "traffic": {"trains_per_day": 100},'
+            b' "in_service": {"consumed_damage": {"5-1": NaN}}}',
+            ["body", "in_service", "consumed_damage", "5-1"],
+        ),
+    ],
+)
+def test_non_finite_numbers_are_told_they_must_be_finite(client: TestClient, raw: bytes, loc: list[Any]) -> None:
+    r = client.post("/v1/assessments", content=raw, headers={"content-type": "application/json"})
+    assert _loc_of(r) == loc
+    msg = r.json()["detail"][0]["msg"]
+    assert "finite number" in msg and "500" not in msg, msg
+    assert client.get("/health").json()["queued"] == 0

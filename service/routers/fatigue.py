@@ -17,6 +17,40 @@ from ..security import MutatingGuard
 
 router = APIRouter(prefix="/v1", tags=["fatigue"])
 
+Loc = tuple[str | int, ...]
+
+#: Arguments of ``assess_history``/``assess_cycles`` (and of the objects they check) -> the request
+#: field the user sent.
+_ARGUMENT_LOC: dict[str, Loc] = {
+    "force_n": ("force_n",),
+    "history": ("force_n",),
+    "moment_nm": ("moment_nm",),
+    "ranges": ("cycles", "ranges"),
+    "means": ("cycles", "means"),
+    "counts": ("cycles", "counts"),
+    "residue": ("residue",),
+    "curve": ("fatigue", "curve"),
+    "mean_stress": ("fatigue", "mean_stress"),
+    "method": ("fatigue", "mean_stress", "method"),
+    "ultimate": ("fatigue", "mean_stress", "ultimate"),
+    "walker_gamma": ("fatigue", "mean_stress", "walker_gamma"),
+    "safety_factor_load": ("fatigue", "safety_factor_load"),
+    "safety_factor_life": ("fatigue", "safety_factor_life"),
+    "section": ("fatigue", "section"),
+    "traffic": ("traffic",),
+    "trains_per_day": ("traffic", "trains_per_day"),
+    "days_per_year": ("traffic", "days_per_year"),
+    "pantographs_per_train": ("passages_per_train",),
+}
+
+
+def request_loc(loc: Loc) -> Loc:
+    """A library argument's path (``ultimate``, ``force_n[3]``) -> the request field's path; an
+    argument with no request field of its own is reported at the body."""
+    if not loc or not isinstance(loc[0], str) or loc[0] not in _ARGUMENT_LOC:
+        return ()
+    return (*_ARGUMENT_LOC[loc[0]], *loc[1:])
+
 
 def fatigue_response(result: FatigueAssessment) -> FatigueResponse:
     c = result.curve
@@ -82,7 +116,7 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
         if req.moment_nm is not None and len(req.moment_nm) != len(req.force_n):
             raise SpecError(("moment_nm",), "must have as many samples as force_n")
         moment = np.asarray(req.moment_nm) if req.moment_nm is not None and setup.use_moments else None
-        with at(("force_n",), lambda loc: loc[1:] if loc[:1] == ("force_n",) else loc):
+        with at((), request_loc):
             result = assess_history(
                 np.asarray(req.force_n),
                 moment,
@@ -97,6 +131,6 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
         raise SpecError(("cycles", "means"), "must have as many values as ranges")
     if len(cyc.counts) != len(cyc.ranges):
         raise SpecError(("cycles", "counts"), "must have as many values as ranges")
-    with at(("cycles",)):
+    with at((), request_loc):
         result = assess_cycles(cyc.ranges, cyc.means, cyc.counts, **common)  # type: ignore[arg-type]
     return fatigue_response(result)
