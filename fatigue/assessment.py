@@ -317,7 +317,11 @@ def assess_history(
       ``section`` and ``moment_nm`` must be None.
     * Stress-based curve (``"MPa"``): ``section`` is required; the force (and, if given, the
       moment, same length) are turned into local stress at the end fitting; with a moment both
-      outer fibres are assessed and the more damaged one is reported.
+      outer fibres are assessed and the more damaged one is reported. A moment needs a section
+      with a bending factor (``bending_pa_per_nm > 0``).
+
+    An input that would be ignored (a section or a moment with a load-based curve, a moment with
+    a section without bending) raises ``ValueError`` naming it, like an invalid one.
 
     ``residue="repeat"`` (default) treats the history as one of many identical passages; use
     ``"half"`` for a single event. ``curve`` may be a preset name; ``mean_stress`` a method name.
@@ -345,6 +349,11 @@ def assess_history(
             raise ValueError(f"section: required with the stress-based curve {c.name!r} (e.g. Section.stranded_wire())")
         if not isinstance(section, Section):
             raise ValueError(f"section: expected a Section, got {section!r}")
+        if moment_nm is not None and section.bending_pa_per_nm == 0.0:
+            raise ValueError(
+                "moment_nm: the section has no bending factor (bending_pa_per_nm = 0), so the moment would be "
+                "ignored; pass moment_nm=None or a section that carries bending (e.g. Section.stranded_wire())"
+            )
         with np.errstate(over="ignore", invalid="ignore"):
             stresses = section.fibre_stresses_mpa(force, moment_nm)
             for field, part in (

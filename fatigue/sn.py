@@ -10,7 +10,8 @@ with the knee ``(N_D, S_D)`` and the slope below the knee ``k2`` fixed by the Mi
 * ``"original"``   : no damage below the knee (k2 = infinity, endurance limit S_D);
 * ``"elementary"`` : k2 = k1 (the Basquin line continued, no endurance limit);
 * ``"haibach"``    : k2 = 2 k1 - 1 (Haibach 1970, also FKM guideline);
-* ``"custom"``     : k2 given explicitly.
+* ``"custom"``     : k2 given explicitly (kept: :meth:`SNCurve.with_miner` refuses to replace it
+  with a named variant's slope).
 
 Scatter: log-normal in N (DIN 50100 / pyLife convention). ``scatter_tn`` is
 ``T_N = N(P_f = 90 %) / N(P_f = 10 %) >= 1`` (written N_10%/N_90% with survival
@@ -193,7 +194,18 @@ class SNCurve:
             return 1.0 / d
 
     def with_miner(self, miner: MinerVariant, k2: float | None = None) -> SNCurve:
-        """The same curve with another Miner variant (``k2`` only for ``"custom"``)."""
+        """The same curve with another Miner variant (``k2`` only for ``"custom"``).
+
+        A curve with its own ``k2`` (``miner="custom"``) keeps it: switching it to a named variant
+        would silently discard the given slope, so that raises ``ValueError`` naming ``miner``;
+        replace the slope explicitly with ``with_miner("custom", k2=...)``.
+        """
+        if self.miner == "custom" and miner != "custom":
+            raise ValueError(
+                f"miner: curve {self.name!r} gives its own slope below the knee, k2 = {self.k2:g}; "
+                f"Miner {miner!r} would replace it (k2 = {replace(self, miner=miner, k2=None).slope_below_knee:g}): "
+                "keep the curve's k2 (no Miner override) or give the curve without k2"
+            )
         return replace(self, miner=miner, k2=k2)
 
     def at_probability(self, failure_probability: float) -> SNCurve:

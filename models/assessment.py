@@ -162,6 +162,11 @@ class FatigueSetup:
             f"curve {self.curve.name!r} is load-based: it takes no section",
         )
         require(not self.use_moments or stress, "use_moments", "bending stress needs a stress-based curve")
+        require(
+            not self.use_moments or self.section is None or self.section.bending_pa_per_nm > 0.0,
+            "use_moments",
+            "the section has no bending factor (bending_pa_per_nm = 0): the moments would be ignored",
+        )
         require_finite(self.safety_factor_load, "safety_factor_load")
         require(self.safety_factor_load >= 1.0, "safety_factor_load", "must be >= 1")
         require_finite(self.safety_factor_life, "safety_factor_life")

@@ -142,7 +142,13 @@ class CustomCurveSpec(Strict):
     knee_amplitude: float = Field(gt=0, description="Amplitude at the knee, in amplitude_unit")
     knee_cycles: float = Field(gt=0, description="Cycles at the knee")
     k1: float = Field(ge=1, description="Basquin slope above the knee")
-    k2: float | None = Field(None, ge=1, description="Slope below the knee (only for miner 'custom')")
+    k2: float | None = Field(
+        None,
+        ge=1,
+        description="Slope below the knee. Given, it is the curve's (Miner 'custom') and is kept: fatigue.miner "
+        "must then be left out (422: the override would replace it). Omitted: Haibach, k2 = 2 k1 - 1, unless "
+        "fatigue.miner says otherwise",
+    )
     scatter_tn: float = Field(1.0, ge=1, description="Scatter T_N = N_10% / N_90%")
     failure_probability: float = Field(0.5, gt=0, lt=1, description="Failure probability of the life")
 
@@ -168,11 +174,19 @@ class FatigueSpec(Strict):
         "illustrative-dropper-load-k5",
         description="S-N curve preset name (GET /v1/presets) or a custom curve",
     )
-    miner: Literal["original", "elementary", "haibach"] | None = Field(None, description="Override the curve's")
+    miner: Literal["original", "elementary", "haibach"] | None = Field(
+        None,
+        description="Override the curve's Miner variant (slope below the knee); not with a custom curve that "
+        "gives its own k2 (422)",
+    )
     mean_stress: MeanStressSpec = Field(default_factory=MeanStressSpec)
     safety_factor_load: float = Field(1.0, ge=1, description="Factor on the load before damage")
     safety_factor_life: float = Field(1.0, ge=1, description="Factor dividing the life")
-    section: SectionSpec = Field(default_factory=SectionSpec)
+    section: SectionSpec = Field(
+        default_factory=SectionSpec,
+        description="Only for a stress-based curve (amplitude_unit 'MPa'; default: the dropper wire); given with a "
+        "load-based curve, or with counted cycles, it answers 422 (it would be ignored)",
+    )
 
 
 # --- options --------------------------------------------------------------------------------
@@ -415,12 +429,20 @@ class FatigueRequest(Strict):
     """Measured loads: a force history (and end moment) or pre-counted cycles, plus a curve."""
 
     force_n: list[float] | None = Field(None, description="Force history of one passage [N]")
-    moment_nm: list[float] | None = Field(None, description="End-fitting moment history [N m]")
+    moment_nm: list[float] | None = Field(
+        None,
+        description="End-fitting moment history [N m], as many samples as force_n; only with a stress-based curve "
+        "and fatigue.section.bending 'stranded-wire' (422 otherwise: it would be ignored)",
+    )
     cycles: CyclesSpec | None = None
-    residue: Literal["repeat", "half", "drop"] = Field("repeat", description="Residue of the rainflow count")
+    residue: Literal["repeat", "half", "drop"] = Field(
+        "repeat", description="Residue of the rainflow count of force_n (not with cycles, which are counted already)"
+    )
     fatigue: FatigueSpec = Field(default_factory=FatigueSpec)
     traffic: TrainTrafficSpec | None = None
-    passages_per_train: int = Field(1, ge=1, le=16, description="Histories like this one per train")
+    passages_per_train: int = Field(
+        1, ge=1, le=16, description="Histories like this one per train (with traffic, to count passages a year)"
+    )
 
 
 class FatigueResponse(BaseModel):

@@ -195,3 +195,38 @@ def test_an_overflow_caused_by_the_load_factor_names_the_load_factor() -> None:
         assess_history([0.0, 100.0, 0.0], curve=LOAD, safety_factor_load=1e300)
     with pytest.raises(ValueError, match=r"^safety_factor_load: "):
         assess_cycles([200.0], None, [1.0], curve=LOAD, safety_factor_load=1e300)
+
+
+# --- item 13: an input that would be ignored is an error -----------------------------------------
+
+
+def test_a_moment_with_a_section_without_bending_is_refused() -> None:
+    stress = preset_curve("illustrative-dropper-wire-stress-k5")
+    force, moment = [80.0, 120.0, 60.0, 80.0], [0.0, 0.01, -0.01, 0.0]
+    with pytest.raises(ValueError, match=r"^moment_nm: the section has no bending factor .*ignored"):
+        assess_history(force, moment, curve=stress, section=Section(area_m2=9.6e-6))
+    with pytest.raises(ValueError, match=r"^moment_nm: .*load-based"):
+        assess_history(force, moment, curve=LOAD)
+    with pytest.raises(ValueError, match=r"^section: .*load-based"):
+        assess_history(force, curve=LOAD, section=Section.stranded_wire())
+    used = assess_history(force, moment, curve=stress, section=Section.stranded_wire())
+    assert used.critical_fibre in ("axial+bending", "axial-bending")
+
+
+def test_a_custom_k2_is_kept_not_replaced_by_a_miner_variant() -> None:
+    own = SNCurve("own", 100.0, 2e6, 5.0, miner="custom", k2=3.0, amplitude_unit="N")
+    for variant in ("haibach", "elementary", "original"):
+        with pytest.raises(ValueError, match=r"^miner: curve 'own' gives its own slope below the knee, k2 = 3"):
+            own.with_miner(variant)  # type: ignore[arg-type]
+    assert own.with_miner("custom", k2=6.0).slope_below_knee == 6.0  # an explicit replacement
+    d = assess_history([0.0, 100.0, 0.0], curve=own).damage_per_passage  # one cycle of 50 N
+    assert d == pytest.approx(0.5**3 / 2e6, rel=1e-14)
+
+
+def test_the_model_fatigue_setup_refuses_moments_it_would_ignore() -> None:
+    from models.assessment import FatigueSetup
+
+    stress = preset_curve("illustrative-dropper-wire-stress-k5")
+    with pytest.raises(ValueError, match=r"^use_moments: .*ignored"):
+        FatigueSetup(curve=stress, section=Section(area_m2=9.6e-6), use_moments=True)
+    FatigueSetup(curve=stress, section=Section.stranded_wire(), use_moments=True)

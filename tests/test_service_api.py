@@ -529,3 +529,57 @@ def test_non_finite_numbers_are_told_they_must_be_finite(client: TestClient, raw
     msg = r.json()["detail"][0]["msg"]
     assert "finite number" in msg and "500" not in msg, msg
     assert client.get("/health").json()["queued"] == 0
+
+
+STRESS_NONE = {"curve": "illustrative-dropper-wire-stress-k5", "section": {"bending": "none"}}
+OWN_K2 = {**CUSTOM_N, "k2": 3.0}
+
+
+@pytest.mark.parametrize(
+    ("payload", "loc", "words"),
+    [
+        ({"force_n": [0, 100, 0], "moment_nm": [0, 1, 0]}, ["body", "moment_nm"], "load-based"),
+        ({"force_n": [0, 100, 0], "moment_nm": [0, 1, 0], "fatigue": STRESS_NONE}, ["body", "moment_nm"], "ignored"),
+        ({"cycles": {"ranges": [100], "counts": [1]}, "moment_nm": [0, 1, 0]}, ["body", "moment_nm"], "no moment"),
+        ({"force_n": [0, 100, 0], "fatigue": {"section": {"area_mm2": 5}}}, ["body", "fatigue", "section"], "ignored"),
+        (
+            {
+                "cycles": {"ranges": [100], "counts": [1]},
+                "fatigue": {**STRESS_NONE, "curve": "illustrative-dropper-wire-stress-k5"},
+            },
+            ["body", "fatigue", "section"],
+            "cycles",
+        ),
+        ({"cycles": {"ranges": [100], "counts": [1]}, "residue": "half"}, ["body", "residue"], "already counted"),
+        ({"force_n": [0, 100, 0], "passages_per_train": 2}, ["body", "passages_per_train"], "traffic"),
+        (
+            {"force_n": [0, 100, 0], "fatigue": {"curve": OWN_K2, "miner": "haibach"}},
+            ["body", "fatigue", "miner"],
+            "k2 = 3",
+        ),
+    ],
+)
+def test_fatigue_inputs_that_would_be_ignored_answer_422_saying_why(
+    client: TestClient, payload: dict[str, Any], loc: list[Any], words: str
+) -> None:
+    r = client.post("/v1/fatigue", json=payload)
+    assert _loc_of(r) == loc
+    assert words in r.json()["detail"][0]["msg"], r.json()
+
+
+def test_a_custom_curve_keeps_its_k2(client: TestClient) -> None:
+    r = client.post("/v1/fatigue", json={"force_n": [0, 100, 0], "fatigue": {"curve": OWN_K2}})
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert (out["curve"]["k2"], out["miner"]) == (3.0, "custom")
+    assert out["damage_per_passage"] == pytest.approx(0.5**3 / 2e6, rel=1e-14)  # one 50 N cycle, k2 = 3
+    r = client.post("/v1/fatigue", json={"force_n": [0, 100, 0], "fatigue": {"curve": CUSTOM_N, "miner": "elementary"}})
+    assert r.status_code == 200 and r.json()["curve"]["k2"] == 5.0  # no k2 given: the override applies
+
+
+def test_assessment_section_with_a_load_curve_answers_422_at_submission(client: TestClient) -> None:
+    r = client.post("/v1/assessments", json=body(fatigue={"section": {"area_mm2": 5}}))
+    assert _loc_of(r) == ["body", "fatigue", "section"]
+    r = client.post("/v1/assessments", json=body(fatigue={"curve": OWN_K2, "miner": "original"}))
+    assert _loc_of(r) == ["body", "fatigue", "miner"]
+    assert client.get("/health").json()["queued"] == 0

@@ -106,6 +106,8 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
     }
     if (req.force_n is None) == (req.cycles is None):
         raise SpecError(("force_n",), "give either a load history (force_n) or cycles, not both or neither")
+    if req.traffic is None and "passages_per_train" in req.model_fields_set:
+        raise SpecError(("passages_per_train",), "only used with traffic (to count passages a year); give traffic")
     if req.force_n is not None:
         limit = settings.max_history_samples
         if len(req.force_n) > limit:
@@ -115,7 +117,14 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
             )
         if req.moment_nm is not None and len(req.moment_nm) != len(req.force_n):
             raise SpecError(("moment_nm",), "must have as many samples as force_n")
-        moment = np.asarray(req.moment_nm) if req.moment_nm is not None and setup.use_moments else None
+        if req.moment_nm is not None and setup.section is not None and not setup.use_moments:
+            raise SpecError(
+                ("moment_nm",),
+                "fatigue.section.bending is 'none', so the moment would be ignored; "
+                "use bending 'stranded-wire' or leave moment_nm out",
+            )
+        # with a load-based curve the library refuses the moment (it would be ignored)
+        moment = np.asarray(req.moment_nm) if req.moment_nm is not None else None
         with at((), request_loc):
             result = assess_history(
                 np.asarray(req.force_n),
@@ -127,6 +136,15 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
         return fatigue_response(result)
     assert req.cycles is not None
     cyc = req.cycles
+    if req.moment_nm is not None:
+        raise SpecError(("moment_nm",), "only used with a force history (force_n); counted cycles carry no moment")
+    if "residue" in req.model_fields_set:
+        raise SpecError(("residue",), "only used to count a force history (force_n); cycles are already counted")
+    if "section" in req.fatigue.model_fields_set:
+        raise SpecError(
+            ("fatigue", "section"),
+            "only used to turn a force history into stress; cycles are given in the curve's unit",
+        )
     if cyc.means is not None and len(cyc.means) != len(cyc.ranges):
         raise SpecError(("cycles", "means"), "must have as many values as ranges")
     if len(cyc.counts) != len(cyc.ranges):
