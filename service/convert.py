@@ -33,6 +33,7 @@ from .schemas import (
     FatigueSpec,
     LineSpec,
     PantographSpec,
+    SectionSpec,
     TrainSpec,
 )
 
@@ -220,14 +221,14 @@ def fatigue_from_spec(spec: FatigueSpec, prefix: Loc = ("fatigue",)) -> FatigueS
         mean_stress = MeanStressCorrection(method=ms.method, ultimate=ms.ultimate, walker_gamma=ms.walker_gamma)
     section: Section | None = None
     use_moments = False
-    if curve.amplitude_unit == "N" and "section" in spec.model_fields_set:
+    if curve.amplitude_unit == "N" and spec.section is not None:
         raise SpecError(
             (*prefix, "section"),
             f"curve {curve.name!r} is load-based (amplitude_unit 'N'): it takes no section, which would be "
             "ignored; leave section out or use a stress-based curve (amplitude_unit 'MPa')",
         )
     if curve.amplitude_unit == "MPa":
-        sec = spec.section
+        sec = spec.section or SectionSpec()
         with at((*prefix, "section"), lambda loc: ("area_mm2",) if loc == ("area_m2",) else loc):
             if sec.bending == "stranded-wire":
                 section = Section.stranded_wire(

@@ -182,10 +182,11 @@ class FatigueSpec(Strict):
     mean_stress: MeanStressSpec = Field(default_factory=MeanStressSpec)
     safety_factor_load: float = Field(1.0, ge=1, description="Factor on the load before damage")
     safety_factor_life: float = Field(1.0, ge=1, description="Factor dividing the life")
-    section: SectionSpec = Field(
-        default_factory=SectionSpec,
-        description="Only for a stress-based curve (amplitude_unit 'MPa'; default: the dropper wire); given with a "
-        "load-based curve, or with counted cycles, it answers 422 (it would be ignored)",
+    section: SectionSpec | None = Field(
+        None,
+        description="Only for a stress-based curve (amplitude_unit 'MPa'; null: the defaults, the Bz II 10 mm^2 "
+        "dropper wire with bending); given with a load-based curve, or with counted cycles, it answers 422 (it "
+        "would be ignored)",
     )
 
 

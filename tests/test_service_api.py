@@ -583,3 +583,21 @@ def test_assessment_section_with_a_load_curve_answers_422_at_submission(client: 
     r = client.post("/v1/assessments", json=body(fatigue={"curve": OWN_K2, "miner": "original"}))
     assert _loc_of(r) == ["body", "fatigue", "miner"]
     assert client.get("/health").json()["queued"] == 0
+
+
+def test_a_stored_request_round_trips_without_gaining_a_section() -> None:
+    """Jobs and studies store the request as model_dump and validate it again: the default section
+    (none given) must stay "not given", or a load-based curve would refuse it in the worker."""
+    from service.convert import assessment_from_request
+    from service.schemas import EXAMPLE_ASSESSMENT, AssessmentRequest
+
+    req = AssessmentRequest.model_validate(EXAMPLE_ASSESSMENT)
+    again = AssessmentRequest.model_validate(req.model_dump(mode="json"))
+    assert again.fatigue.section is None
+    assert assessment_from_request(again) == assessment_from_request(req)
+    stress = AssessmentRequest.model_validate(
+        {**EXAMPLE_ASSESSMENT, "fatigue": {"curve": "illustrative-dropper-wire-stress-k5"}}
+    )
+    a = assessment_from_request(stress)
+    assert a.fatigue.use_moments and a.fatigue.section is not None  # the default: the dropper wire, with bending
+    assert a.fatigue.section.area_m2 == pytest.approx(9.6e-6, rel=1e-15)

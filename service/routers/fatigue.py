@@ -140,7 +140,7 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
         raise SpecError(("moment_nm",), "only used with a force history (force_n); counted cycles carry no moment")
     if "residue" in req.model_fields_set:
         raise SpecError(("residue",), "only used to count a force history (force_n); cycles are already counted")
-    if "section" in req.fatigue.model_fields_set:
+    if req.fatigue.section is not None:
         raise SpecError(
             ("fatigue", "section"),
             "only used to turn a force history into stress; cycles are given in the curve's unit",
