@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -348,3 +349,255 @@ def test_the_one_train_request_is_a_one_type_mix() -> None:
     b = assessment_from_request(AssessmentRequest.model_validate(new))
     assert a == b
     assert a.traffic[0].speed_scatter_m_s == pytest.approx(2.0 / 3.6) and a.ensemble.members == 32
+
+
+# --- reliability issue: degenerate traffic, rainflow ties, overflow, field paths, ignored inputs --
+
+
+def _loc_of(r: Any) -> list[Any]:
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"]
+    assert len(detail) >= 1 and all(d["msg"] for d in detail), detail
+    return list(detail[0]["loc"])
+
+
+@pytest.mark.parametrize(
+    ("traffic", "passages_per_train", "loc"),
+    [
+        ({"trains_per_day": 1e-200, "days_per_year": 1e-200}, 1, ["body", "traffic", "trains_per_day"]),
+        ({"trains_per_day": 1e306, "days_per_year": 366}, 16, ["body", "traffic", "trains_per_day"]),
+    ],
+)
+def test_fatigue_traffic_whose_passages_a_year_underflow_answers_422(
+    client: TestClient, traffic: dict[str, float], passages_per_train: int, loc: list[Any]
+) -> None:
+    payload = {"force_n": [0, 100, 0], "traffic": traffic, "passages_per_train": passages_per_train}
+    r = client.post("/v1/fatigue", json=payload)
+    assert _loc_of(r) == loc
+    assert "passages a year" in r.json()["detail"][0]["msg"]
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [
+        {"train": {"speed_kmh": 300}, "traffic": {"trains_per_day": 1e-200, "days_per_year": 1e-200}},
+        {"traffic": {"types": [{**MIX["types"][0], "trains_per_day": 1e-200}], "days_per_year": 1e-200}},
+    ],
+)
+def test_assessment_traffic_whose_passages_a_year_underflow_answers_422_at_submission(
+    client: TestClient, payload: dict[str, Any]
+) -> None:
+    r = client.post("/v1/assessments", json=payload)
+    loc = _loc_of(r)
+    assert loc[:2] == ["body", "traffic"] and loc[-1] == "trains_per_day", loc
+    assert client.get("/health").json()["queued"] == 0  # nothing was queued
+
+
+def test_fatigue_drop_residue_keeps_cycles_that_tie_with_the_start(client: TestClient) -> None:
+    r = client.post("/v1/fatigue", json={"force_n": [0, 1, 0, 1], "residue": "drop"})
+    assert r.status_code == 200, r.text
+    assert r.json()["cycles"] == {"ranges": [1.0], "means": [0.5], "counts": [1.0]}
+    peaks = [100.0 + (200.0 if i % 2 == 0 else -200.0) for i in range(400)]  # a sine at its peaks
+    out = {}
+    for residue in ("drop", "half"):
+        r = client.post("/v1/fatigue", json={"force_n": peaks, "residue": residue})
+        assert r.status_code == 200, r.text
+        out[residue] = r.json()["damage_per_passage"]
+    assert out["drop"] == pytest.approx(199 * 32 / 2e6, rel=1e-12)  # 199 closed cycles of 200 N (was 0)
+    assert out["half"] == pytest.approx(199.5 * 32 / 2e6, rel=1e-12)
+
+
+CUSTOM_N = {"amplitude_unit": "N", "knee_amplitude": 100.0, "knee_cycles": 2e6, "k1": 5.0}
+
+
+@pytest.mark.parametrize(
+    ("payload", "loc", "words"),
+    [
+        ({"force_n": [0, 1e300, 0]}, ["body", "force_n"], "check the units"),
+        ({"cycles": {"ranges": [1e300], "counts": [1]}}, ["body", "cycles", "ranges"], "check the units"),
+        (
+            {
+                "force_n": [0, 100, 0],
+                "fatigue": {"curve": {**CUSTOM_N, "scatter_tn": 1e300, "failure_probability": 1e-10}},
+            },
+            ["body", "fatigue", "curve", "scatter_tn"],
+            "outside the range of a float",
+        ),
+    ],
+)
+def test_fatigue_overflow_answers_422_naming_the_field(
+    client: TestClient, payload: dict[str, Any], loc: list[Any], words: str
+) -> None:
+    r = client.post("/v1/fatigue", json=payload)
+    assert _loc_of(r) == loc
+    assert words in r.json()["detail"][0]["msg"]
+
+
+def test_fatigue_extreme_but_representable_inputs_answer_numbers(client: TestClient) -> None:
+    r = client.post("/v1/fatigue", json={"cycles": {"ranges": [1e300, 200.0], "counts": [0, 1]}})
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["damage_per_passage"] == pytest.approx(1 / 2e6, rel=1e-15)  # the zero count does nothing
+    r = client.post("/v1/fatigue", json={"cycles": {"ranges": [1e300], "counts": [0]}})
+    assert r.status_code == 200, r.text
+    assert (r.json()["damage_per_passage"], r.json()["infinite_life"]) == (0.0, True)
+    curve = {**CUSTOM_N, "knee_cycles": 1e300, "scatter_tn": 1e300, "failure_probability": 1e-4}
+    r = client.post("/v1/fatigue", json={"force_n": [0, 100, 0], "fatigue": {"curve": curve}})
+    assert r.status_code == 200, r.text
+    from statistics import NormalDist
+
+    log_nd = 300.0 + 300.0 * NormalDist().inv_cdf(1e-4) / (2.0 * NormalDist().inv_cdf(0.9))  # N_D,P = 1e-135
+    out = r.json()
+    assert out["damage_per_passage"] == pytest.approx(10.0 ** (9 * math.log10(0.5) - log_nd), rel=1e-9)
+    assert out["passages_to_failure"] == pytest.approx(10.0 ** (log_nd - 9 * math.log10(0.5)), rel=1e-9)
+
+
+GOODMAN_10 = {"mean_stress": {"method": "goodman", "ultimate": 10}}
+
+
+@pytest.mark.parametrize(
+    ("raw", "loc", "words"),
+    [
+        (  # mean 50 N >= ultimate 10 N: the ultimate is wrong, not the history
+            {"force_n": [0, 100, 0], "fatigue": GOODMAN_10},
+            ["body", "fatigue", "mean_stress", "ultimate"],
+            ">= ultimate",
+        ),
+        (
+            {"cycles": {"ranges": [10], "means": [50], "counts": [1]}, "fatigue": GOODMAN_10},
+            ["body", "fatigue", "mean_stress", "ultimate"],
+            ">= ultimate",
+        ),
+        (
+            {"force_n": [0, 100, 0], "fatigue": {"safety_factor_load": 1e300}},
+            ["body", "fatigue", "safety_factor_load"],
+            "beyond the range of a float",
+        ),
+        (
+            b'{"force_n": [0, 100, 0], "fatigue": {"safety_factor_load": 1e400}}',
+            ["body", "fatigue", "safety_factor_load"],
+            "finite number",
+        ),
+        (
+            b'{"force_n": [0, 100, 0], "fatigue": {"curve": "illustrative-dropper-wire-stress-k5",'
+            b' "section": {"area_mm2": 1e400}}}',
+            ["body", "fatigue", "section", "area_mm2"],
+            "finite number",
+        ),
+        (  # positive in mm^2, 0 in m^2: reported at the field sent, not at the library's area_m2
+            {
+                "force_n": [0, 100, 0],
+                "fatigue": {"curve": "illustrative-dropper-wire-stress-k5", "section": {"area_mm2": 1e-320}},
+            },
+            ["body", "fatigue", "section", "area_mm2"],
+            "> 0",
+        ),
+        (b'{"cycles": {"ranges": [1e400], "counts": [1]}}', ["body", "cycles", "ranges", 0], "finite number"),
+    ],
+)
+def test_fatigue_errors_point_to_the_request_field_sent(
+    client: TestClient, raw: dict[str, Any] | bytes, loc: list[Any], words: str
+) -> None:
+    if isinstance(raw, bytes):
+        r = client.post("/v1/fatigue", content=raw, headers={"content-type": "application/json"})
+    else:
+        r = client.post("/v1/fatigue", json=raw)
+    assert _loc_of(r) == loc
+    assert words in r.json()["detail"][0]["msg"], r.json()
+
+
+@pytest.mark.parametrize(
+    ("raw", "loc"),
+    [
+        (b'{"train": {"speed_kmh": NaN}, "traffic": {"trains_per_day": 100}}', ["body", "train", "speed_kmh"]),
+        (b'{"train": {"speed_kmh": -Infinity}, "traffic": {"trains_per_day": 100}}', ["body", "train", "speed_kmh"]),
+        (
+            b'{"traffic": {"types": [{"name": "a", "train": {"speed_kmh": NaN}, "trains_per_day": 10}]}}',
+            ["body", "traffic", "types", 0, "train", "speed_kmh"],
+        ),
+        (b'{"train": {"speed_kmh": 300}, "traffic": {"trains_per_day": 1e400}}', ["body", "traffic", "trains_per_day"]),
+        (
+            b'{"train": {"speed_kmh": 300}, "traffic": {"trains_per_day": 100},'
+            b' "in_service": {"consumed_damage": {"5-1": NaN}}}',
+            ["body", "in_service", "consumed_damage", "5-1"],
+        ),
+    ],
+)
+def test_non_finite_numbers_are_told_they_must_be_finite(client: TestClient, raw: bytes, loc: list[Any]) -> None:
+    r = client.post("/v1/assessments", content=raw, headers={"content-type": "application/json"})
+    assert _loc_of(r) == loc
+    msg = r.json()["detail"][0]["msg"]
+    assert "finite number" in msg and "500" not in msg, msg
+    assert client.get("/health").json()["queued"] == 0
+
+
+STRESS_NONE = {"curve": "illustrative-dropper-wire-stress-k5", "section": {"bending": "none"}}
+OWN_K2 = {**CUSTOM_N, "k2": 3.0}
+
+
+@pytest.mark.parametrize(
+    ("payload", "loc", "words"),
+    [
+        ({"force_n": [0, 100, 0], "moment_nm": [0, 1, 0]}, ["body", "moment_nm"], "load-based"),
+        ({"force_n": [0, 100, 0], "moment_nm": [0, 1, 0], "fatigue": STRESS_NONE}, ["body", "moment_nm"], "ignored"),
+        ({"cycles": {"ranges": [100], "counts": [1]}, "moment_nm": [0, 1, 0]}, ["body", "moment_nm"], "no moment"),
+        ({"force_n": [0, 100, 0], "fatigue": {"section": {"area_mm2": 5}}}, ["body", "fatigue", "section"], "ignored"),
+        (
+            {
+                "cycles": {"ranges": [100], "counts": [1]},
+                "fatigue": {**STRESS_NONE, "curve": "illustrative-dropper-wire-stress-k5"},
+            },
+            ["body", "fatigue", "section"],
+            "cycles",
+        ),
+        ({"cycles": {"ranges": [100], "counts": [1]}, "residue": "half"}, ["body", "residue"], "already counted"),
+        ({"force_n": [0, 100, 0], "passages_per_train": 2}, ["body", "passages_per_train"], "traffic"),
+        (
+            {"force_n": [0, 100, 0], "fatigue": {"curve": OWN_K2, "miner": "haibach"}},
+            ["body", "fatigue", "miner"],
+            "k2 = 3",
+        ),
+    ],
+)
+def test_fatigue_inputs_that_would_be_ignored_answer_422_saying_why(
+    client: TestClient, payload: dict[str, Any], loc: list[Any], words: str
+) -> None:
+    r = client.post("/v1/fatigue", json=payload)
+    assert _loc_of(r) == loc
+    assert words in r.json()["detail"][0]["msg"], r.json()
+
+
+def test_a_custom_curve_keeps_its_k2(client: TestClient) -> None:
+    r = client.post("/v1/fatigue", json={"force_n": [0, 100, 0], "fatigue": {"curve": OWN_K2}})
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert (out["curve"]["k2"], out["miner"]) == (3.0, "custom")
+    assert out["damage_per_passage"] == pytest.approx(0.5**3 / 2e6, rel=1e-14)  # one 50 N cycle, k2 = 3
+    r = client.post("/v1/fatigue", json={"force_n": [0, 100, 0], "fatigue": {"curve": CUSTOM_N, "miner": "elementary"}})
+    assert r.status_code == 200 and r.json()["curve"]["k2"] == 5.0  # no k2 given: the override applies
+
+
+def test_assessment_section_with_a_load_curve_answers_422_at_submission(client: TestClient) -> None:
+    r = client.post("/v1/assessments", json=body(fatigue={"section": {"area_mm2": 5}}))
+    assert _loc_of(r) == ["body", "fatigue", "section"]
+    r = client.post("/v1/assessments", json=body(fatigue={"curve": OWN_K2, "miner": "original"}))
+    assert _loc_of(r) == ["body", "fatigue", "miner"]
+    assert client.get("/health").json()["queued"] == 0
+
+
+def test_a_stored_request_round_trips_without_gaining_a_section() -> None:
+    """Jobs and studies store the request as model_dump and validate it again: the default section
+    (none given) must stay "not given", or a load-based curve would refuse it in the worker."""
+    from service.convert import assessment_from_request
+    from service.schemas import EXAMPLE_ASSESSMENT, AssessmentRequest
+
+    req = AssessmentRequest.model_validate(EXAMPLE_ASSESSMENT)
+    again = AssessmentRequest.model_validate(req.model_dump(mode="json"))
+    assert again.fatigue.section is None
+    assert assessment_from_request(again) == assessment_from_request(req)
+    stress = AssessmentRequest.model_validate(
+        {**EXAMPLE_ASSESSMENT, "fatigue": {"curve": "illustrative-dropper-wire-stress-k5"}}
+    )
+    a = assessment_from_request(stress)
+    assert a.fatigue.use_moments and a.fatigue.section is not None  # the default: the dropper wire, with bending
+    assert a.fatigue.section.area_m2 == pytest.approx(9.6e-6, rel=1e-15)

@@ -18,6 +18,40 @@ from ..security import MutatingGuard
 
 router = APIRouter(prefix="/v1", tags=["fatigue"], route_class=JsonRoute)
 
+Loc = tuple[str | int, ...]
+
+#: Arguments of ``assess_history``/``assess_cycles`` (and of the objects they check) -> the request
+#: field the user sent.
+_ARGUMENT_LOC: dict[str, Loc] = {
+    "force_n": ("force_n",),
+    "history": ("force_n",),
+    "moment_nm": ("moment_nm",),
+    "ranges": ("cycles", "ranges"),
+    "means": ("cycles", "means"),
+    "counts": ("cycles", "counts"),
+    "residue": ("residue",),
+    "curve": ("fatigue", "curve"),
+    "mean_stress": ("fatigue", "mean_stress"),
+    "method": ("fatigue", "mean_stress", "method"),
+    "ultimate": ("fatigue", "mean_stress", "ultimate"),
+    "walker_gamma": ("fatigue", "mean_stress", "walker_gamma"),
+    "safety_factor_load": ("fatigue", "safety_factor_load"),
+    "safety_factor_life": ("fatigue", "safety_factor_life"),
+    "section": ("fatigue", "section"),
+    "traffic": ("traffic",),
+    "trains_per_day": ("traffic", "trains_per_day"),
+    "days_per_year": ("traffic", "days_per_year"),
+    "pantographs_per_train": ("passages_per_train",),
+}
+
+
+def request_loc(loc: Loc) -> Loc:
+    """A library argument's path (``ultimate``, ``force_n[3]``) -> the request field's path; an
+    argument with no request field of its own is reported at the body."""
+    if not loc or not isinstance(loc[0], str) or loc[0] not in _ARGUMENT_LOC:
+        return ()
+    return (*_ARGUMENT_LOC[loc[0]], *loc[1:])
+
 
 def fatigue_response(result: FatigueAssessment) -> FatigueResponse:
     c = result.curve
@@ -61,8 +95,9 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
     setup = fatigue_from_spec(req.fatigue)
     traffic: Traffic | None = None
     if req.traffic is not None:
-        traffic = traffic_from_spec(req.traffic.trains_per_day, req.traffic.days_per_year)
-        traffic = Traffic(traffic.trains_per_day, req.passages_per_train, traffic.days_per_year)
+        traffic = traffic_from_spec(
+            req.traffic.trains_per_day, req.traffic.days_per_year, passages_per_train=req.passages_per_train
+        )
     common = {
         "curve": setup.curve,
         "mean_stress": setup.mean_stress,
@@ -72,6 +107,8 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
     }
     if (req.force_n is None) == (req.cycles is None):
         raise SpecError(("force_n",), "give either a load history (force_n) or cycles, not both or neither")
+    if req.traffic is None and "passages_per_train" in req.model_fields_set:
+        raise SpecError(("passages_per_train",), "only used with traffic (to count passages a year); give traffic")
     if req.force_n is not None:
         limit = settings.max_history_samples
         if len(req.force_n) > limit:
@@ -81,8 +118,15 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
             )
         if req.moment_nm is not None and len(req.moment_nm) != len(req.force_n):
             raise SpecError(("moment_nm",), "must have as many samples as force_n")
-        moment = np.asarray(req.moment_nm) if req.moment_nm is not None and setup.use_moments else None
-        with at(("force_n",), lambda loc: loc[1:] if loc[:1] == ("force_n",) else loc):
+        if req.moment_nm is not None and setup.section is not None and not setup.use_moments:
+            raise SpecError(
+                ("moment_nm",),
+                "fatigue.section.bending is 'none', so the moment would be ignored; "
+                "use bending 'stranded-wire' or leave moment_nm out",
+            )
+        # with a load-based curve the library refuses the moment (it would be ignored)
+        moment = np.asarray(req.moment_nm) if req.moment_nm is not None else None
+        with at((), request_loc):
             result = assess_history(
                 np.asarray(req.force_n),
                 moment,
@@ -93,10 +137,19 @@ def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueRespons
         return fatigue_response(result)
     assert req.cycles is not None
     cyc = req.cycles
+    if req.moment_nm is not None:
+        raise SpecError(("moment_nm",), "only used with a force history (force_n); counted cycles carry no moment")
+    if "residue" in req.model_fields_set:
+        raise SpecError(("residue",), "only used to count a force history (force_n); cycles are already counted")
+    if req.fatigue.section is not None:
+        raise SpecError(
+            ("fatigue", "section"),
+            "only used to turn a force history into stress; cycles are given in the curve's unit",
+        )
     if cyc.means is not None and len(cyc.means) != len(cyc.ranges):
         raise SpecError(("cycles", "means"), "must have as many values as ranges")
     if len(cyc.counts) != len(cyc.ranges):
         raise SpecError(("cycles", "counts"), "must have as many values as ranges")
-    with at(("cycles",)):
+    with at((), request_loc):
         result = assess_cycles(cyc.ranges, cyc.means, cyc.counts, **common)  # type: ignore[arg-type]
     return fatigue_response(result)
