@@ -12,9 +12,20 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt
 
 import models.line as ml
 import models.pantograph as mp
+from models.assessment import MIN_PASSAGES_PER_YEAR
 
 LINE_PRESETS = ("en50318-2002",)
 PANTOGRAPH_PRESETS = ("en50318-2002", "illustrative-3-mass")
+
+
+def present(field: str, json_type: str) -> dict[str, Any]:
+    """JSON Schema: ``field`` is given and not null."""
+    return {"required": [field], "properties": {field: {"type": json_type}}}
+
+
+def absent(field: str) -> dict[str, Any]:
+    """JSON Schema: ``field`` is left out or null."""
+    return {"anyOf": [{"not": {"required": [field]}}, {"properties": {field: {"type": "null"}}}]}
 
 
 class Strict(BaseModel):
@@ -148,29 +159,38 @@ class TrainSpec(Strict):
     )
 
 
+MIN_TRAINS_PER_DAY = MIN_PASSAGES_PER_YEAR
+"""With at least one day of operation a year, the least traffic an assessment takes."""
+
+
 class TrainTypeSpec(Strict):
     name: str = Field(min_length=1, max_length=60, description="Label of the train type in the results (unique)")
     train: TrainSpec
-    trains_per_day: float = Field(gt=0, description="Trains of this type per day on the track [1/day]")
+    trains_per_day: float = Field(ge=MIN_TRAINS_PER_DAY, description="Trains of this type per day on the track [1/day]")
 
 
 class TrainTrafficSpec(Strict):
     """How often one train passes."""
 
-    trains_per_day: float = Field(gt=0, description="Trains per day on the track [1/day]")
-    days_per_year: float = Field(365.0, gt=0, le=366, description="Days of operation per year")
+    trains_per_day: float = Field(ge=MIN_TRAINS_PER_DAY, description="Trains per day on the track [1/day]")
+    days_per_year: float = Field(365.0, ge=1, le=366, description="Days of operation per year")
 
 
 class TrafficSpec(Strict):
     """Either ``trains_per_day`` (the one train given as ``train``) or a mix of train ``types``."""
 
     trains_per_day: float | None = Field(
-        None, gt=0, description="Trains per day on the track [1/day] (with the request's `train`)"
+        None,
+        ge=MIN_TRAINS_PER_DAY,
+        description="Trains per day on the track [1/day] (with the request's `train`; not with types)",
     )
     types: list[TrainTypeSpec] | None = Field(
-        None, min_length=1, max_length=8, description="A traffic mix: train types with their trains per day"
+        None,
+        min_length=1,
+        max_length=8,
+        description="A traffic mix: train types with their trains per day (without the request's `train`)",
     )
-    days_per_year: float = Field(365.0, gt=0, le=366, description="Days of operation per year")
+    days_per_year: float = Field(365.0, ge=1, le=366, description="Days of operation per year")
 
 
 # --- fatigue --------------------------------------------------------------------------------
@@ -194,9 +214,31 @@ class CustomCurveSpec(Strict):
 
 
 class MeanStressSpec(Strict):
+    """``ultimate`` is required by, and only allowed with, Goodman and Gerber; ``walker_gamma``
+    likewise with Walker (stated as ``allOf`` if/then/else rules in the schema)."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "allOf": [
+                {
+                    "if": {"required": ["method"], "properties": {"method": {"enum": ["goodman", "gerber"]}}},
+                    "then": present("ultimate", "number"),
+                    "else": absent("ultimate"),
+                },
+                {
+                    "if": {"required": ["method"], "properties": {"method": {"const": "walker"}}},
+                    "then": present("walker_gamma", "number"),
+                    "else": absent("walker_gamma"),
+                },
+            ]
+        }
+    )
+
     method: Literal["none", "goodman", "gerber", "swt", "walker"] = "none"
-    ultimate: float | None = Field(None, gt=0, description="Ultimate strength (Goodman, Gerber), curve's unit")
-    walker_gamma: float | None = Field(None, gt=0, le=1, description="Walker exponent")
+    ultimate: float | None = Field(
+        None, gt=0, description="Ultimate strength, curve's unit: required by goodman and gerber, else null"
+    )
+    walker_gamma: float | None = Field(None, gt=0, le=1, description="Walker exponent: required by walker, else null")
 
 
 class SectionSpec(Strict):
@@ -321,7 +363,27 @@ class AssessmentRequest(Strict):
     """A dropper-fatigue assessment of one line under its traffic: one train (``train`` with
     ``traffic.trains_per_day``) or a mix of train types (``traffic.types``)."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [EXAMPLE_ASSESSMENT]})
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        json_schema_extra={
+            "examples": [EXAMPLE_ASSESSMENT],
+            "oneOf": [  # one train, or a mix
+                {
+                    "allOf": [
+                        present("train", "object"),
+                        {"properties": {"traffic": {"allOf": [present("trains_per_day", "number"), absent("types")]}}},
+                    ]
+                },
+                {
+                    "allOf": [
+                        absent("train"),
+                        {"properties": {"traffic": {"allOf": [present("types", "array"), absent("trains_per_day")]}}},
+                    ]
+                },
+            ],
+        },
+    )
 
     line: LineSpec = Field(default_factory=LineSpec)
     train: TrainSpec | None = Field(None, description="The one train (with traffic.trains_per_day)")
@@ -469,7 +531,11 @@ class CyclesSpec(Strict):
 
 
 class FatigueRequest(Strict):
-    """Measured loads: a force history (and end moment) or pre-counted cycles, plus a curve."""
+    """Measured loads: a force history (and end moment) or pre-counted cycles, plus a curve.
+
+    Exactly one of ``force_n`` and ``cycles`` (``oneOf`` in the schema)."""
+
+    model_config = ConfigDict(json_schema_extra={"oneOf": [present("force_n", "array"), present("cycles", "object")]})
 
     force_n: list[float] | None = Field(None, description="Force history of one passage [N]")
     moment_nm: list[float] | None = Field(

@@ -374,7 +374,8 @@ def test_fatigue_traffic_whose_passages_a_year_underflow_answers_422(
     payload = {"force_n": [0, 100, 0], "traffic": traffic, "passages_per_train": passages_per_train}
     r = client.post("/v1/fatigue", json=payload)
     assert _loc_of(r) == loc
-    assert "passages a year" in r.json()["detail"][0]["msg"]
+    msg = r.json()["detail"][0]["msg"]  # the schema's least traffic (1e-6 a day, 1 day) or the product's check
+    assert "passages a year" in msg or "greater than or equal to 1e-06" in msg.replace("0.000001", "1e-06"), msg
 
 
 @pytest.mark.parametrize(

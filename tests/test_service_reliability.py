@@ -369,3 +369,67 @@ def test_ten_simultaneous_http_submits_against_a_limit_of_3(tmp_path: Path) -> N
             codes = list(pool.map(lambda b: c.post("/v1/assessments", json=b).status_code, bodies))
         assert sorted(codes) == [202] * 3 + [429] * 7
         assert c.get("/health").json()["queued"] == 3
+
+
+# --- item 16: the rules the service applies are in the published schema -----------------------
+
+HISTORY = [0.0, 100.0, 0.0]
+FAT = "FatigueRequest"
+TRAIN = {"speed_kmh": 300}
+MIX = {"types": [{"name": "a", "train": TRAIN, "trains_per_day": 1}]}
+
+
+@pytest.mark.parametrize(
+    ("path", "name", "body", "accepted"),
+    [
+        ("/v1/fatigue", FAT, {"force_n": HISTORY}, True),
+        ("/v1/fatigue", FAT, {"cycles": {"ranges": [1.0], "counts": [1.0]}}, True),
+        ("/v1/fatigue", FAT, {"force_n": HISTORY, "cycles": {"ranges": [1.0], "counts": [1.0]}}, False),
+        ("/v1/fatigue", FAT, {}, False),
+        ("/v1/fatigue", FAT, {"force_n": HISTORY, "fatigue": {"mean_stress": {"ultimate": 300}}}, False),
+        (
+            "/v1/fatigue",
+            "FatigueRequest",
+            {"force_n": HISTORY, "fatigue": {"mean_stress": {"method": "gerber"}}},
+            False,
+        ),
+        (
+            "/v1/fatigue",
+            "FatigueRequest",
+            {"force_n": HISTORY, "fatigue": {"mean_stress": {"method": "gerber", "ultimate": 300}}},
+            True,
+        ),
+        (
+            "/v1/fatigue",
+            "FatigueRequest",
+            {"force_n": HISTORY, "fatigue": {"mean_stress": {"method": "walker"}}},
+            False,
+        ),
+        (
+            "/v1/fatigue",
+            "FatigueRequest",
+            {"force_n": HISTORY, "fatigue": {"mean_stress": {"method": "swt", "walker_gamma": 0.5}}},
+            False,
+        ),
+        ("/v1/fatigue", FAT, {"force_n": HISTORY, "traffic": {"trains_per_day": 5e-324}}, False),
+        ("/v1/assessments", "AssessmentRequest", {"train": TRAIN, "traffic": {"trains_per_day": 1}}, True),
+        ("/v1/assessments", "AssessmentRequest", {"traffic": MIX}, True),
+        ("/v1/assessments", "AssessmentRequest", {"train": TRAIN, "traffic": MIX}, False),
+        ("/v1/assessments", "AssessmentRequest", {"traffic": {"trains_per_day": 1}}, False),
+        ("/v1/assessments", "AssessmentRequest", {"train": TRAIN, "traffic": {"days_per_year": 300}}, False),
+        ("/v1/assessments", "AssessmentRequest", {"train": TRAIN, "traffic": {"trains_per_day": 1e-300}}, False),
+    ],
+)
+def test_the_schema_states_the_rules_the_service_applies(
+    client: TestClient, path: str, name: str, body: dict[str, Any], accepted: bool
+) -> None:
+    """Cross-field rules (force_n xor cycles, one train xor a mix, ultimate only with Goodman and
+    Gerber, least traffic) are in the OpenAPI document, so a client validating against it
+    learns what the server will answer."""
+    import jsonschema_rs
+
+    components = client.get("/openapi.json").json()["components"]
+    validator = jsonschema_rs.validator_for({"$ref": f"#/components/schemas/{name}", "components": components})
+    assert validator.is_valid(body) is accepted
+    status = client.post(path, json=body).status_code
+    assert (status < 300) is accepted, status
