@@ -7,7 +7,6 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request, Response
-from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -41,6 +40,19 @@ Units are SI with the unit in every field name (`tension_n`, `span_length_m`), e
 train speed (`speed_kmh`) and the section area (`area_mm2`). The preset S-N curves are
 **illustrative** (no public dropper S-N curve exists): bring your own for design decisions.
 """
+
+
+ERROR_TYPES = {
+    400: "bad_request",
+    401: "unauthorized",
+    403: "forbidden",
+    404: "not_found",
+    405: "method_not_allowed",
+    409: "conflict",
+    413: "limit_exceeded",
+    415: "unsupported_media_type",
+    429: "queue_full",
+}
 
 
 def create_app(settings: Settings | None = None, *, start_runner: bool = True) -> FastAPI:
@@ -88,12 +100,17 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
+        """Every HTTP error in the one shape of the 422s: ``{"detail": [{loc, msg, type}]}``."""
         if exc.status_code == 413:
-            return JSONResponse(
-                status_code=413,
-                content=error_body(["body"], body_too_large_message(settings.max_request_bytes), "limit_exceeded"),
-            )
-        return await http_exception_handler(request, exc)
+            msg = body_too_large_message(settings.max_request_bytes)
+        else:
+            msg = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        kind = ERROR_TYPES.get(exc.status_code, "http_error")
+        return JSONResponse(
+            status_code=exc.status_code,
+            content=error_body(["body"] if exc.status_code == 413 else [], msg, kind),
+            headers=getattr(exc, "headers", None),
+        )
 
     app.add_exception_handler(Exception, internal_error)
     app.add_middleware(RequestContext, max_body_bytes=settings.max_request_bytes)

@@ -433,3 +433,30 @@ def test_the_schema_states_the_rules_the_service_applies(
     assert validator.is_valid(body) is accepted
     status = client.post(path, json=body).status_code
     assert (status < 300) is accepted, status
+
+
+def test_every_error_has_the_one_shape(tmp_path: Path) -> None:
+    """404, 405, 409, 401, 403, 413, 415, 422 and 429 all answer {"detail": [{loc, msg, type}]}."""
+    app = create_app(
+        Settings(data_dir=tmp_path, max_queue=1, api_keys=["k"], max_request_bytes=4096), start_runner=False
+    )
+    key = {"X-API-Key": "k"}
+    with TestClient(app) as c:
+        job = c.post("/v1/assessments", content=ONE, headers={**JSON, **key}).json()["id"]
+        answers = {
+            404: c.get("/v1/assessments/nope"),
+            405: c.put("/v1/assessments", headers=key),
+            409: c.get(f"/v1/assessments/{job}/droppers"),
+            401: c.post("/v1/assessments", content=ONE, headers=JSON),
+            403: c.post("/v1/assessments", content=ONE, headers={**JSON, "X-API-Key": "bad"}),
+            413: c.post("/v1/fatigue", content=b"[" + b"0," * 4096 + b"0]", headers={**JSON, **key}),
+            415: c.post("/v1/fatigue", content=b"{}", headers=key),
+            422: c.post("/v1/fatigue", content=b"{}", headers={**JSON, **key}),
+            429: c.post("/v1/assessments", content=with_line("{}", '{"speed_kmh":250}'), headers={**JSON, **key}),
+        }
+    for status, r in answers.items():
+        assert r.status_code == status, (status, r.text)
+        detail = r.json()["detail"]
+        assert isinstance(detail, list) and detail, (status, detail)
+        assert all(isinstance(d["loc"], list) and d["msg"] and d["type"] for d in detail), (status, detail)
+    assert answers[429].headers["retry-after"] == "30" and answers[401].headers["www-authenticate"] == "ApiKey"

@@ -23,7 +23,7 @@ def client(tmp_path: Path) -> Iterator[TestClient]:
 
 def test_no_key_is_401_a_wrong_key_403_a_right_key_passes(client: TestClient) -> None:
     r = client.post("/v1/assessments", json=BODY)
-    assert r.status_code == 401 and "X-API-Key" in r.json()["detail"]
+    assert r.status_code == 401 and "X-API-Key" in r.json()["detail"][0]["msg"]
     assert client.post("/v1/assessments", json=BODY, headers={"X-API-Key": "nope"}).status_code == 403
     r = client.post("/v1/assessments", json=BODY, headers={"X-API-Key": "k-two"})
     assert r.status_code == 202
@@ -59,7 +59,7 @@ def test_a_full_queue_answers_429(client: TestClient) -> None:
         )
     r = client.post("/v1/assessments", json={**BODY, "traffic": {"trains_per_day": 12}}, headers=h)
     assert r.status_code == 429 and r.headers["retry-after"] == "30"
-    assert "DROPPERLIFE_MAX_QUEUE" in r.json()["detail"]
+    assert "DROPPERLIFE_MAX_QUEUE" in r.json()["detail"][0]["msg"]
 
 
 def test_keys_can_be_given_as_a_comma_separated_environment_variable(monkeypatch: pytest.MonkeyPatch) -> None:
