@@ -487,6 +487,14 @@ class AssessmentStatus(BaseModel):
     links: dict[str, str] = Field(default_factory=dict)
 
 
+class AssessmentPage(BaseModel):
+    """A page of assessments, newest first (without their summaries: GET the job for it)."""
+
+    items: list[AssessmentStatus]
+    next_cursor: str | None = Field(description="Cursor of the next page; null on the last page")
+    links: dict[str, str | None] = Field(description="next: the next page's URL (null on the last page)")
+
+
 class DropperRow(DropperLife):
     length_m: float
     static_force_n: float
@@ -628,3 +636,11 @@ class StudyStatus(BaseModel):
     result: dict[str, Any] | None = Field(None, description="Cases (variant, speed, critical dropper, lives)")
     error: str | None = None
     links: dict[str, str] = Field(default_factory=dict)
+
+
+class StudyPage(BaseModel):
+    """A page of studies, newest first (without their results: GET the job for them)."""
+
+    items: list[StudyStatus]
+    next_cursor: str | None = Field(description="Cursor of the next page; null on the last page")
+    links: dict[str, str | None] = Field(description="next: the next page's URL (null on the last page)")

@@ -37,6 +37,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     worker_pid INTEGER
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status, created_at);
+CREATE INDEX IF NOT EXISTS jobs_kind ON jobs (kind, created_at, id);
 """
 
 ACTIVE = ("queued", "running")
@@ -257,6 +258,37 @@ class JobStore:
                 (job_id, attempt),
             )
             return cur.rowcount == 1
+
+    def page(
+        self, kind: str, status: str | None, limit: int, before: tuple[float, str] | None = None
+    ) -> list[JobRecord]:
+        """Jobs of ``kind``, newest first, at most ``limit``; ``before`` = (created_at, id) of the
+        last job of the previous page (keyset pagination: stable while jobs are added)."""
+        where, args = ["kind = ?"], [kind]
+        if status is not None:
+            where.append("status = ?")
+            args.append(status)
+        if before is not None:
+            where.append("(created_at < ? OR (created_at = ? AND id < ?))")
+            args.extend([before[0], before[0], before[1]])  # type: ignore[list-item]
+        with self._connect() as con:
+            rows = con.execute(
+                f"SELECT * FROM jobs WHERE {' AND '.join(where)} ORDER BY created_at DESC, id DESC LIMIT ?",
+                (*args, limit),
+            ).fetchall()
+        return [JobRecord.from_row(r) for r in rows]
+
+    def purge(self, job_id: str) -> bool:
+        """Delete a finished (succeeded, failed or cancelled) job and its result files; False if
+        it is queued, running or unknown."""
+        with self._connect() as con:
+            cur = con.execute(
+                "DELETE FROM jobs WHERE id = ? AND status IN ('succeeded', 'failed', 'cancelled')", (job_id,)
+            )
+            gone = cur.rowcount == 1
+        if gone:
+            shutil.rmtree(self.result_dir(job_id), ignore_errors=True)
+        return gone
 
     def requeue_interrupted(self) -> int:
         """Jobs left running by a stopped server are queued again (nothing accepted is lost)."""

@@ -2,29 +2,33 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, HTTPException, Query, Response
+from fastapi import APIRouter, Body, HTTPException, Query, Request, Response
 
 from .. import plots
-from ..convert import Assessment, LimitError, SpecError, assessment_from_request, check_statics
+from ..convert import Assessment, LimitError, assessment_from_request, check_statics
 from ..deps import RunnerDep, SettingsDep, StoreDep
 from ..middleware import JsonRoute
 from ..pipeline import load_arrays, load_table
 from ..schemas import (
     EXAMPLE_ASSESSMENT,
     EXAMPLE_ONE_TRAIN,
+    AssessmentPage,
     AssessmentRequest,
     AssessmentStatus,
     DropperDetail,
     DropperRow,
+    JobStatus,
 )
 from ..security import MutatingGuard
 from ..settings import Settings
 from ..store import JobRecord, JobStore
 from . import jobs
 
+FINISHED = ("succeeded", "failed", "cancelled")
 router = APIRouter(prefix="/v1/assessments", tags=["assessments"], route_class=JsonRoute)
 KIND = "assessment"
 
@@ -135,6 +139,29 @@ def create_assessment(
     return status_of(jobs.submit(store, runner, settings, response, req, KIND, router.prefix))
 
 
+StatusFilter = Annotated[JobStatus | None, Query(description="Only jobs in this state")]
+Limit = Annotated[int, Query(ge=1, le=200, description="Jobs per page")]
+Cursor = Annotated[str | None, Query(description="next_cursor of the previous page")]
+
+
+@router.get(
+    "",
+    operation_id="listAssessments",
+    summary="Assessments, newest first, by pages (filter by status)",
+    response_model=AssessmentPage,
+    responses={400: {"description": "A cursor this service did not give"}},
+)
+def list_assessments(
+    store: StoreDep, status: StatusFilter = None, limit: Limit = 50, cursor: Cursor = None
+) -> AssessmentPage:
+    items, next_cursor = jobs.page(store, KIND, status, limit, cursor)
+    return AssessmentPage(
+        items=[status_of(dataclasses.replace(j, summary=None)) for j in items],
+        next_cursor=next_cursor,
+        links={"next": jobs.next_link(router.prefix, status, limit, next_cursor)},
+    )
+
+
 def _job(store: JobStore, job_id: str) -> JobRecord:
     return jobs.find(store, job_id, KIND)
 
@@ -149,18 +176,29 @@ def _done(store: JobStore, job_id: str) -> JobRecord:
     summary="Status, progress and summary",
     response_model=AssessmentStatus,
 )
-def get_assessment(job_id: str, store: StoreDep) -> AssessmentStatus:
-    return status_of(_job(store, job_id))
+def get_assessment(job_id: str, store: StoreDep, request: Request, response: Response) -> Any:
+    job = _job(store, job_id)
+    if job.status in FINISHED and (not_modified := jobs.cached(request, response, job)) is not None:
+        return not_modified
+    return status_of(job)
 
 
 @router.delete(
     "/{job_id}",
     dependencies=[MutatingGuard],
     operation_id="cancelAssessment",
-    summary="Cancel a queued or running assessment",
-    response_model=AssessmentStatus,
+    summary="Cancel a queued or running assessment; with purge=true remove a finished one and its files",
+    response_model=AssessmentStatus | None,
+    responses={204: {"description": "Purged"}, 409: {"description": "Not cancellable, or not finished for a purge"}},
 )
-def cancel_assessment(job_id: str, store: StoreDep) -> AssessmentStatus:
+def cancel_assessment(
+    job_id: str,
+    store: StoreDep,
+    purge: Annotated[bool, Query(description="Remove the finished job and its result files")] = False,
+) -> Any:
+    if purge:
+        jobs.purge(store, job_id, KIND)
+        return Response(status_code=204)
     return status_of(jobs.cancel(store, job_id, KIND))
 
 
@@ -170,8 +208,10 @@ def cancel_assessment(job_id: str, store: StoreDep) -> AssessmentStatus:
     summary="One row per dropper",
     response_model=list[DropperRow],
 )
-def list_droppers(job_id: str, store: StoreDep) -> list[dict[str, Any]]:
-    _done(store, job_id)
+def list_droppers(job_id: str, store: StoreDep, request: Request, response: Response) -> Any:
+    job = _done(store, job_id)
+    if (not_modified := jobs.cached(request, response, job)) is not None:
+        return not_modified
     return load_table(store.result_dir(job_id))
 
 
@@ -185,9 +225,13 @@ def get_dropper(
     job_id: str,
     dropper_id: str,
     store: StoreDep,
+    request: Request,
+    response: Response,
     max_points: Annotated[int, Query(ge=10, le=200_000, description="Decimate histories to this many points")] = 20_000,
-) -> DropperDetail:
+) -> Any:
     job = _done(store, job_id)
+    if (not_modified := jobs.cached(request, response, job)) is not None:
+        return not_modified
     folder = store.result_dir(job_id)
     table = load_table(folder)
     ids = [row["id"] for row in table]
@@ -246,6 +290,7 @@ def get_plot(
     job_id: str,
     name: str,
     store: StoreDep,
+    request: Request,
     dropper: Annotated[
         str | None,
         Query(description="Dropper id for the dropper plots (default: the critical one)"),
@@ -261,8 +306,8 @@ def get_plot(
     ids = [row["id"] for row in table]
     if name.startswith("dropper") and dropper not in ids:
         raise HTTPException(404, detail=f"no dropper {dropper!r} in assessment {job_id}")
-    try:
-        png = plots.render(name, load_arrays(folder), table, ids.index(dropper) if dropper in ids else 0)
-    except SpecError:
-        raise
-    return Response(content=png, media_type="image/png")
+    headers = {"ETag": jobs.etag(job)[:-1] + f':{name}:{dropper}"', "Cache-Control": "private, max-age=86400"}
+    if headers["ETag"] in [t.strip() for t in request.headers.get("if-none-match", "").split(",")]:
+        return Response(status_code=304, headers=headers)
+    png = plots.render(name, load_arrays(folder), table, ids.index(dropper) if dropper in ids else 0)
+    return Response(content=png, media_type="image/png", headers=headers)

@@ -3,11 +3,14 @@ find, require finished, cancel."""
 
 from __future__ import annotations
 
+import base64
+import binascii
 import hashlib
 import json
 from typing import Any
+from urllib.parse import urlencode
 
-from fastapi import HTTPException, Response
+from fastapi import HTTPException, Request, Response
 from pydantic import BaseModel
 
 from ..runner import JobRunner
@@ -72,6 +75,60 @@ def finished(store: JobStore, job_id: str, kind: str) -> JobRecord:
     if job.status != "succeeded":
         raise HTTPException(409, detail=f"{kind} {job_id} is {job.status}, not succeeded")
     return job
+
+
+def encode_cursor(job: JobRecord) -> str:
+    """An opaque cursor: the (created_at, id) of the last job of a page."""
+    return base64.urlsafe_b64encode(json.dumps([job.created_at, job.id]).encode()).decode().rstrip("=")
+
+
+def decode_cursor(cursor: str) -> tuple[float, str]:
+    try:
+        created_at, job_id = json.loads(base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)))
+        if isinstance(created_at, bool) or not isinstance(created_at, int | float) or not isinstance(job_id, str):
+            raise ValueError
+        return float(created_at), job_id
+    except (ValueError, TypeError, binascii.Error, UnicodeDecodeError):
+        raise HTTPException(400, detail="cursor: not a cursor this service gave (use the page's next link)") from None
+
+
+def page(
+    store: JobStore, kind: str, status: str | None, limit: int, cursor: str | None
+) -> tuple[list[JobRecord], str | None]:
+    """One page of jobs, newest first, and the cursor of the next page (None on the last)."""
+    jobs = store.page(kind, status, limit + 1, None if cursor is None else decode_cursor(cursor))
+    more = len(jobs) > limit
+    jobs = jobs[:limit]
+    return jobs, encode_cursor(jobs[-1]) if more else None
+
+
+def next_link(base_path: str, status: str | None, limit: int, cursor: str | None) -> str | None:
+    if cursor is None:
+        return None
+    query = {"limit": limit, "cursor": cursor} | ({"status": status} if status else {})
+    return f"{base_path}?{urlencode(query)}"
+
+
+def purge(store: JobStore, job_id: str, kind: str) -> None:
+    """Remove a finished job and its files (409 while it is queued or running)."""
+    job = find(store, job_id, kind)
+    if not store.purge(job_id):
+        raise HTTPException(409, detail=f"{kind} {job_id} is {job.status}; cancel it before purging it")
+
+
+def etag(job: JobRecord) -> str:
+    """A finished job's results never change: its id, attempt and finish time name them."""
+    return '"' + hashlib.sha256(f"{job.id}:{job.attempt}:{job.finished_at}".encode()).hexdigest()[:32] + '"'
+
+
+def cached(request: Request, response: Response, job: JobRecord) -> Response | None:
+    """Set ETag and Cache-Control for a finished job's result; a 304 when the client has it."""
+    tag = etag(job)
+    headers = {"ETag": tag, "Cache-Control": "private, max-age=86400"}
+    if tag in [t.strip() for t in request.headers.get("if-none-match", "").split(",")]:
+        return Response(status_code=304, headers=headers)
+    response.headers.update(headers)
+    return None
 
 
 def cancel(store: JobStore, job_id: str, kind: str) -> JobRecord:

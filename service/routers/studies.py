@@ -2,19 +2,20 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+import dataclasses
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Response
+from fastapi import APIRouter, Body, Query, Request, Response
 
 from ..convert import SpecError, assessment_from_request, check_statics
 from ..deps import RunnerDep, SettingsDep, StoreDep
 from ..middleware import JsonRoute
-from ..schemas import EXAMPLE_STUDY, StudyRequest, StudyStatus
+from ..schemas import EXAMPLE_STUDY, StudyPage, StudyRequest, StudyStatus
 from ..security import MutatingGuard
 from ..store import JobRecord, JobStore
 from ..studies import case_requests
 from . import jobs
-from .assessments import check_limits
+from .assessments import FINISHED, Cursor, Limit, StatusFilter, check_limits
 
 router = APIRouter(prefix="/v1/studies", tags=["studies"], route_class=JsonRoute)
 KIND = "study"
@@ -64,19 +65,46 @@ def _job(store: JobStore, job_id: str) -> JobRecord:
     return jobs.find(store, job_id, KIND)
 
 
+@router.get(
+    "",
+    operation_id="listStudies",
+    summary="Studies, newest first, by pages (filter by status)",
+    response_model=StudyPage,
+    responses={400: {"description": "A cursor this service did not give"}},
+)
+def list_studies(store: StoreDep, status: StatusFilter = None, limit: Limit = 50, cursor: Cursor = None) -> StudyPage:
+    items, next_cursor = jobs.page(store, KIND, status, limit, cursor)
+    return StudyPage(
+        items=[_status(dataclasses.replace(j, summary=None)) for j in items],
+        next_cursor=next_cursor,
+        links={"next": jobs.next_link(router.prefix, status, limit, next_cursor)},
+    )
+
+
 @router.get("/{job_id}", operation_id="getStudy", summary="Status and results of a study", response_model=StudyStatus)
-def get_study(job_id: str, store: StoreDep) -> StudyStatus:
-    return _status(_job(store, job_id))
+def get_study(job_id: str, store: StoreDep, request: Request, response: Response) -> Any:
+    job = _job(store, job_id)
+    if job.status in FINISHED and (not_modified := jobs.cached(request, response, job)) is not None:
+        return not_modified
+    return _status(job)
 
 
 @router.delete(
     "/{job_id}",
     dependencies=[MutatingGuard],
     operation_id="cancelStudy",
-    summary="Cancel a study",
-    response_model=StudyStatus,
+    summary="Cancel a queued or running study; with purge=true remove a finished one and its files",
+    response_model=StudyStatus | None,
+    responses={204: {"description": "Purged"}, 409: {"description": "Not cancellable, or not finished for a purge"}},
 )
-def cancel_study(job_id: str, store: StoreDep) -> StudyStatus:
+def cancel_study(
+    job_id: str,
+    store: StoreDep,
+    purge: Annotated[bool, Query(description="Remove the finished job and its result files")] = False,
+) -> Any:
+    if purge:
+        jobs.purge(store, job_id, KIND)
+        return Response(status_code=204)
     return _status(jobs.cancel(store, job_id, KIND))
 
 
@@ -87,6 +115,10 @@ def cancel_study(job_id: str, store: StoreDep) -> StudyStatus:
     response_class=Response,
     responses={200: {"content": {"image/png": {}}}},
 )
-def get_study_plot(job_id: str, store: StoreDep) -> Response:
-    jobs.finished(store, job_id, KIND)
-    return Response(content=(store.result_dir(job_id) / "life.png").read_bytes(), media_type="image/png")
+def get_study_plot(job_id: str, store: StoreDep, request: Request) -> Response:
+    job = jobs.finished(store, job_id, KIND)
+    probe = Response()
+    if (not_modified := jobs.cached(request, probe, job)) is not None:
+        return not_modified
+    png = (store.result_dir(job_id) / "life.png").read_bytes()
+    return Response(content=png, media_type="image/png", headers=dict(probe.headers))

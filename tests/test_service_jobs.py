@@ -1,0 +1,119 @@
+"""Jobs as a collection: listing with a status filter and cursor pagination, purge, ETags."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.settings import Settings
+from service.store import JobStore
+
+
+@pytest.fixture
+def client(tmp_path: Path) -> Iterator[TestClient]:
+    app = create_app(Settings(data_dir=tmp_path, max_queue=100), start_runner=False)
+    with TestClient(app) as c:
+        yield c
+
+
+def submit(client: TestClient, speed_kmh: float) -> str:
+    r = client.post("/v1/assessments", json={"train": {"speed_kmh": speed_kmh}, "traffic": {"trains_per_day": 1}})
+    assert r.status_code == 202, r.text
+    return str(r.json()["id"])
+
+
+def finish(store: JobStore, job_id: str, status: str = "succeeded", files: bool = True) -> None:
+    """What a worker does, without simulating: claim, write a result file, finish."""
+    attempt = store.claim(job_id)
+    assert attempt is not None
+    if files:
+        folder = store.result_dir(job_id)
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "droppers.json").write_text("[]")
+    assert store.finish(job_id, attempt, status, summary=None, error=None if status == "succeeded" else "x")
+
+
+def pages(client: TestClient, url: str) -> list[list[dict[str, Any]]]:
+    out = []
+    while url:
+        body = client.get(url).json()
+        out.append(body["items"])
+        url = body["links"]["next"]
+        assert (url is None) == (body["next_cursor"] is None)
+    return out
+
+
+def test_listing_pages_through_more_jobs_than_a_page_newest_first(client: TestClient) -> None:
+    ids = [submit(client, 200 + i) for i in range(7)]
+    got = pages(client, "/v1/assessments?limit=3")
+    assert [len(p) for p in got] == [3, 3, 1]
+    listed = [job["id"] for page in got for job in page]
+    assert listed == ids[::-1]  # every job once, newest first
+    assert all(job["summary"] is None and job["links"]["self"].endswith(job["id"]) for page in got for job in page)
+
+
+def test_a_page_is_stable_while_jobs_are_added(client: TestClient) -> None:
+    ids = [submit(client, 200 + i) for i in range(4)]
+    first = client.get("/v1/assessments?limit=2").json()
+    submit(client, 299)  # a new job lands on the first page, not in the middle of the listing
+    rest = pages(client, first["links"]["next"])
+    assert [j["id"] for j in first["items"]] + [j["id"] for p in rest for j in p] == ids[::-1]
+
+
+def test_the_status_filter_and_the_kinds_are_kept_apart(client: TestClient) -> None:
+    store: JobStore = client.app.state.store  # type: ignore[attr-defined]
+    ids = [submit(client, 200 + i) for i in range(5)]
+    finish(store, ids[1])
+    finish(store, ids[3], status="failed")
+    done = client.get("/v1/assessments?status=succeeded").json()["items"]
+    assert [j["id"] for j in done] == [ids[1]]
+    queued = pages(client, "/v1/assessments?status=queued&limit=2")
+    assert [j["id"] for p in queued for j in p] == [ids[4], ids[2], ids[0]]
+    assert client.get("/v1/studies").json() == {"items": [], "next_cursor": None, "links": {"next": None}}
+    assert client.get("/v1/assessments?status=nonsense").status_code == 422
+
+
+@pytest.mark.parametrize("cursor", ["garbage", "WyJhIiwxXQ", "bnVsbA", "W3RydWUsICJ4Il0"])
+def test_a_cursor_the_service_did_not_give_is_400(client: TestClient, cursor: str) -> None:
+    r = client.get(f"/v1/assessments?cursor={cursor}")
+    assert r.status_code == 400 and r.json()["detail"][0]["msg"].startswith("cursor:")
+
+
+def test_purge_removes_a_finished_job_and_its_files(client: TestClient) -> None:
+    store: JobStore = client.app.state.store  # type: ignore[attr-defined]
+    job = submit(client, 250)
+    assert client.delete(f"/v1/assessments/{job}?purge=true").status_code == 409  # queued: cancel first
+    finish(store, job)
+    folder = store.result_dir(job)
+    assert (folder / "droppers.json").exists()
+    r = client.delete(f"/v1/assessments/{job}?purge=true")
+    assert r.status_code == 204 and not r.content
+    assert not folder.exists() and store.get(job) is None
+    assert client.get(f"/v1/assessments/{job}").status_code == 404
+    assert client.delete(f"/v1/assessments/{job}?purge=true").status_code == 404
+    assert submit(client, 250) == job  # the same request can be made again: the same id, a new job
+
+
+def test_finished_results_carry_an_etag_and_answer_304(client: TestClient) -> None:
+    store: JobStore = client.app.state.store  # type: ignore[attr-defined]
+    job = submit(client, 250)
+    assert "etag" not in client.get(f"/v1/assessments/{job}").headers  # a queued job changes
+    finish(store, job)
+    for path in (f"/v1/assessments/{job}", f"/v1/assessments/{job}/droppers"):
+        r = client.get(path)
+        tag = r.headers["etag"]
+        assert r.status_code == 200 and "max-age" in r.headers["cache-control"]
+        again = client.get(path, headers={"If-None-Match": tag})
+        assert again.status_code == 304 and not again.content and again.headers["etag"] == tag
+        assert client.get(path, headers={"If-None-Match": '"other"'}).status_code == 200
+    # purged and run again, the job's results are new: so is its tag
+    old = client.get(f"/v1/assessments/{job}").headers["etag"]
+    client.delete(f"/v1/assessments/{job}?purge=true")
+    submit(client, 250)
+    finish(store, job)
+    assert client.get(f"/v1/assessments/{job}").headers["etag"] != old
