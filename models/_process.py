@@ -1,4 +1,5 @@
-"""What every worker process of the models does when it starts (pool initializers)."""
+"""The models' worker processes: what each does when it starts (pool initializers), how a pool
+is ended at once, and how a caller waits for a task without losing sight of its own limits."""
 
 from __future__ import annotations
 
@@ -7,6 +8,10 @@ import multiprocessing
 import os
 import signal
 import sys
+import time
+from collections.abc import Callable
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
 
 
 def limit_blas_threads() -> None:
@@ -34,3 +39,108 @@ def end_with_parent() -> None:
         return
     if os.getppid() != parent:  # the parent died before the signal was armed
         os._exit(1)
+
+
+def pool_processes(pool: Any) -> list[Any]:
+    """The processes of a ``concurrent.futures.ProcessPoolExecutor`` (none for other executors)."""
+    return list((getattr(pool, "_processes", None) or {}).values())
+
+
+def stop_processes(processes: list[Any], grace_s: float = 2.0) -> None:
+    """SIGTERM the processes, SIGKILL those still alive after ``grace_s``, and reap them all."""
+    for proc in processes:
+        if proc.exitcode is None:
+            proc.terminate()
+    deadline = time.monotonic() + grace_s
+    for proc in processes:
+        proc.join(max(deadline - time.monotonic(), 0.0))
+    for proc in processes:
+        if proc.exitcode is None:
+            proc.kill()
+            proc.join(1.0)
+
+
+def stop_pool(pool: Any, grace_s: float = 2.0) -> None:
+    """End a process pool now: queued tasks cancelled, running ones' processes stopped (they
+    are not waited for, as ``shutdown(wait=True)`` would), within about ``grace_s`` seconds."""
+    processes = pool_processes(pool)
+    pool.shutdown(wait=False, cancel_futures=True)
+    stop_processes(processes, grace_s)
+
+
+def died_message(processes: list[Any], what: str = "a member process") -> str:
+    """Why a pool broke, from its processes' exit codes (the pool SIGTERMs the others when one
+    dies): ``"a member process died (exit code -9: killed, or out of memory)"``."""
+    deadline = time.monotonic() + 1.0
+    while True:  # the dead one may not be reaped yet
+        codes = [p.exitcode for p in processes if p.exitcode not in (None, 0)]
+        own = [c for c in codes if c != -signal.SIGTERM]
+        if own or time.monotonic() > deadline:
+            break
+        time.sleep(0.02)
+    own = own or codes
+    if not own:
+        return f"{what} died"
+    code = own[0]
+    why = "killed, or out of memory" if code == -signal.SIGKILL else "crashed" if code < 0 else "exited"
+    return f"{what} died (exit code {code}: {why})"
+
+
+class MemberDied(RuntimeError):
+    """A process running part of the job died (killed, out of memory, crashed)."""
+
+
+POLL_S = 0.5
+"""How often :func:`wait_result` hands control back to its caller while a task runs [s]."""
+
+
+def wait_result(future: Any, waiting: Callable[[], None], pool: Any = None, poll_s: float = POLL_S) -> Any:
+    """``future.result()``, calling ``waiting()`` every ``poll_s`` seconds while the task runs, so
+    that the caller's progress callback can raise (a cancelled job, a time limit) instead of
+    blocking until the task ends. ``future``: a ``concurrent.futures`` or Dask future. A broken
+    ``pool`` (one of its processes died) raises :class:`MemberDied` with the exit code."""
+    while True:
+        try:
+            return future.result(timeout=poll_s)
+        except TimeoutError:
+            if future.done():  # the task itself raised TimeoutError
+                raise
+            waiting()
+        except BrokenProcessPool as exc:
+            raise MemberDied(died_message(pool_processes(pool))) from exc
+
+
+def descendants(pid: int) -> list[int]:
+    """The live descendants of ``pid``, deepest first (Linux ``/proc``; empty elsewhere)."""
+    children: dict[int, list[int]] = {}
+    try:
+        entries = os.listdir("/proc")
+    except OSError:
+        return []
+    for name in entries:
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(name))
+    out: list[int] = []
+
+    def walk(p: int) -> None:
+        for c in children.get(p, []):
+            walk(c)
+            out.append(c)
+
+    walk(pid)
+    return out
+
+
+def kill_tree(pid: int, include_root: bool = True) -> None:
+    """SIGKILL the descendants of ``pid`` (deepest first), then ``pid`` itself."""
+    for p in [*descendants(pid), *([pid] if include_root else [])]:
+        try:
+            os.kill(p, signal.SIGKILL)
+        except OSError:
+            pass

@@ -26,6 +26,7 @@ being among the most critical droppers, and remaining life.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import zlib
 from collections.abc import Callable
@@ -40,7 +41,7 @@ import numpy.typing as npt
 from fatigue import MeanStressCorrection, Section, SNCurve, assess_history
 from fatigue.ensemble import EnsembleLives, RemainingLife, ensemble_lives, remaining_life
 
-from ._process import limit_blas_threads
+from ._process import limit_blas_threads, stop_pool, wait_result
 from .dropper import ChainSettings
 from .dropper_line import AMBIENT_SIDEWAYS_M, LINE_SETTINGS, ambient_sideways_states, simulate_line, spliced_history
 from .dynamics import CatenaryResult, SimulationSettings, cached_model, simulate
@@ -481,7 +482,9 @@ def passage_arrays(
 
 class Executor(Protocol):
     """Where members run: anything with ``submit(fn, *args)`` returning a future with
-    ``result()`` (a ``concurrent.futures`` executor, a Dask client)."""
+    ``result(timeout)`` (a ``concurrent.futures`` executor, a Dask client). One that also has
+    ``result(future, waiting)`` is asked for each result that way (it calls ``waiting()`` while
+    it waits, as :func:`models._process.wait_result` does)."""
 
     def submit(self, fn: Callable[..., Any], /, *args: Any) -> Any: ...
 
@@ -563,7 +566,11 @@ def assess(
 
     Members run on ``executor`` when given (a process pool, a Dask client), else on a local pool
     of ``workers`` processes, or here one after another (``workers=1``). The result is the same
-    in every case, bit for bit. ``report(stage, fraction)`` gets ("members", share done).
+    in every case, bit for bit. ``report(stage, fraction)`` gets ("members", share done), also
+    every half second while members run, so an exception it raises (a cancelled job, a time
+    limit) stops the assessment within that time; this function's own pool is then ended at once
+    (the caller ends an ``executor`` it passed). A member process that dies raises
+    :class:`models._process.MemberDied` with its exit code.
     The local pool's processes are spawned (a fork of a threaded parent is unsafe), so a script
     that calls this with ``workers > 1`` needs the usual ``if __name__ == "__main__":`` guard.
     """
@@ -576,6 +583,7 @@ def assess(
     own_pool = None
     if executor is None and workers > 1:
         own_pool = executor = member_pool(workers)
+    done = False
     try:
         if executor is None:
             for i, (t, m) in enumerate(tasks):
@@ -583,12 +591,21 @@ def assess(
                 say("members", (i + 1) / len(tasks))
         else:
             futures = [(key, executor.submit(run_member, a, key[0], key[1], key == (0, 0))) for key in tasks]
+            own_wait = getattr(executor, "result", None)
             for i, (key, fut) in enumerate(futures):
-                results[key] = fut.result()
+                waiting = functools.partial(say, "members", i / len(tasks))
+                if own_wait is not None:  # the executor waits its own way (the service's)
+                    results[key] = own_wait(fut, waiting)
+                else:
+                    results[key] = wait_result(fut, waiting, executor)
                 say("members", (i + 1) / len(tasks))
+        done = True
     finally:
         if own_pool is not None:
-            own_pool.shutdown(wait=True, cancel_futures=True)
+            if done:
+                own_pool.shutdown(wait=True, cancel_futures=True)
+            else:  # report raised or a member failed: the running members are not waited for
+                stop_pool(own_pool)
     members = [[results[(t, m)] for m in range(k)] for t in range(len(a.traffic))]
     return summarise(a, members)
 
