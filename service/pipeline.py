@@ -261,11 +261,13 @@ def run_assessment_job(store: Any, record: Any, progress: Any) -> dict[str, Any]
     settings = get_settings()
     req = AssessmentRequest.model_validate_json(record.request_json)
     a = assessment_from_request(req)
-    executor = make_executor(settings.dask_scheduler, settings.member_processes)
+    executor = make_executor(settings.dask_scheduler, settings.member_processes, settings.dask_timeout_s)
     try:
         result = assess(a, executor=executor, report=progress.report)
-    finally:
-        executor.close()
+    except BaseException:
+        executor.close(abort=True)  # cancelled, past the time limit, a member failed
+        raise
+    executor.close()
     out = outcome(result)
     save(out, store.result_dir(record.id))
     return out.summary

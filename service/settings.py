@@ -47,7 +47,13 @@ class Settings(BaseSettings):
     api_keys: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="When set, mutating calls need one (comma-separated or a JSON list)"
     )
-    dask_scheduler: str | None = Field(None, description="Dask scheduler address for studies")
+    dask_scheduler: str | None = Field(None, description="Dask scheduler address for assessments and studies")
+    dask_timeout_s: float = Field(
+        10.0,
+        gt=0,
+        description="How long a job waits for the Dask scheduler to answer and for a worker to be connected to it "
+        "(at the start, and while the cluster has none); past it the job fails",
+    )
     max_spans: int = Field(60, ge=1)
     max_droppers: int = Field(2000, ge=1)
     max_simulated_s: float = Field(120.0, gt=0, description="Longest simulated passage")

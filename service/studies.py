@@ -11,6 +11,7 @@ come back into the job store. Both give the same numbers: every member is determ
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -21,6 +22,7 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from models._process import stop_pool, wait_result
 from models.assessment import AssessmentResult, member_pool, run_member, summarise
 
 from .convert import assessment_from_request
@@ -54,8 +56,12 @@ def case_requests(req: StudyRequest) -> list[tuple[str, float, AssessmentRequest
 
 class Executor(Protocol):
     def submit(self, fn: Callable[..., Any], *args: Any) -> Any: ...
-    def result(self, future: Any) -> Any: ...
-    def close(self) -> None: ...
+    def result(self, future: Any, waiting: Callable[[], None] = ...) -> Any: ...
+    def close(self, abort: bool = False) -> None: ...
+
+
+def _nothing() -> None:
+    return None
 
 
 class LocalExecutor:
@@ -68,33 +74,115 @@ class LocalExecutor:
         resolved = [a.result() if isinstance(a, Future) else a for a in args]
         return self.pool.submit(fn, *resolved)
 
-    def result(self, future: Future[Any]) -> Any:
-        return future.result()
+    def result(self, future: Future[Any], waiting: Callable[[], None] = _nothing) -> Any:
+        """The task's result; ``waiting()`` every half second meanwhile (it may raise), and
+        :class:`models._process.MemberDied` if a member process died."""
+        return wait_result(future, waiting, self.pool)
 
-    def close(self) -> None:
-        self.pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, abort: bool = False) -> None:
+        """``abort``: the job failed or was stopped: running members are not waited for, their
+        processes are ended within about 2 s."""
+        if abort:
+            stop_pool(self.pool)
+        else:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskUnavailable(RuntimeError):
+    """The Dask scheduler cannot be reached, or no worker is connected to it."""
+
+
+def _probe_scheduler(address: str, timeout_s: float) -> None:
+    """Fail at once, with the reason, when nothing listens at a TCP scheduler address (Dask's
+    own connect retries until its timeout)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    url = urlsplit(address if "://" in address else f"tcp://{address}")
+    if url.scheme not in ("tcp", "tls") or url.hostname is None or url.port is None:
+        return
+    try:
+        socket.create_connection((url.hostname, url.port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise DaskUnavailable(
+            f"the Dask scheduler at {address} is unreachable ({exc}; setting DROPPERLIFE_DASK_SCHEDULER)"
+        ) from exc
 
 
 class DaskExecutor:
-    """Tasks on a Dask distributed cluster; futures passed as arguments stay on the cluster."""
+    """Tasks on a Dask distributed cluster; futures passed as arguments stay on the cluster.
 
-    def __init__(self, address: str) -> None:
+    ``timeout_s`` (setting ``DROPPERLIFE_DASK_TIMEOUT_S``): how long to wait for the scheduler
+    to answer and for a worker to be connected to it, at the start and whenever, while tasks
+    run, the cluster has no worker; past it the job fails with :class:`DaskUnavailable`."""
+
+    def __init__(self, address: str, timeout_s: float = 10.0) -> None:
         from distributed import Client
 
-        self.client = Client(address, timeout="30s", set_as_default=False)
+        self.address, self.timeout_s = address, timeout_s
+        _probe_scheduler(address, timeout_s)
+        try:
+            self.client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise DaskUnavailable(
+                f"the Dask scheduler at {address} did not answer within {timeout_s:g} s "
+                f"({type(exc).__name__}: {exc}; settings DROPPERLIFE_DASK_SCHEDULER, DROPPERLIFE_DASK_TIMEOUT_S)"
+            ) from exc
+        self.futures: list[Any] = []
+        self._no_workers_since: float | None = None
+        try:
+            self._require_workers()
+        except BaseException:
+            self.client.close()
+            raise
+
+    def _no_workers(self) -> DaskUnavailable:
+        return DaskUnavailable(
+            f"no Dask workers connected to {self.address} within {self.timeout_s:g} s "
+            "(setting DROPPERLIFE_DASK_TIMEOUT_S)"
+        )
+
+    def _require_workers(self) -> None:
+        try:
+            self.client.wait_for_workers(1, timeout=self.timeout_s)
+        except TimeoutError as exc:
+            raise self._no_workers() from exc
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
-        return self.client.submit(fn, *args, pure=False)
+        future = self.client.submit(fn, *args, pure=False)
+        self.futures.append(future)
+        return future
 
-    def result(self, future: Any) -> Any:
-        return future.result()
+    def result(self, future: Any, waiting: Callable[[], None] = _nothing) -> Any:
+        """The task's result; ``waiting()`` every half second meanwhile (it may raise), and
+        :class:`DaskUnavailable` once the cluster has had no worker for ``timeout_s``."""
 
-    def close(self) -> None:
-        self.client.close()
+        def check() -> None:
+            waiting()
+            import time
+
+            now = time.monotonic()
+            if self.client.scheduler_info(n_workers=1).get("workers"):
+                self._no_workers_since = None
+            elif self._no_workers_since is None:
+                self._no_workers_since = now
+            elif now - self._no_workers_since > self.timeout_s:
+                raise self._no_workers()
+
+        return wait_result(future, check)
+
+    def close(self, abort: bool = False) -> None:
+        """``abort``: the job's tasks are cancelled on the cluster (a task already running on a
+        Dask worker runs to its end there: Dask cannot interrupt it)."""
+        try:
+            if abort and self.futures:
+                self.client.cancel(self.futures)
+        finally:
+            self.client.close()
 
 
-def make_executor(dask_scheduler: str | None, workers: int) -> Executor:
-    return DaskExecutor(dask_scheduler) if dask_scheduler else LocalExecutor(workers)
+def make_executor(dask_scheduler: str | None, workers: int, dask_timeout_s: float = 10.0) -> Executor:
+    return DaskExecutor(dask_scheduler, dask_timeout_s) if dask_scheduler else LocalExecutor(workers)
 
 
 # --- the study -----------------------------------------------------------------------------------
@@ -129,7 +217,7 @@ def run_study(req: StudyRequest, executor: Executor, report: Callable[[str, floa
     for (name, speed, _), a, row in zip(cases, assessments, futures, strict=True):
         members = []
         for f in row:
-            members.append(executor.result(f))
+            members.append(executor.result(f, functools.partial(report, "members", done / total)))
             done += 1
             report("members", done / total)
         r = summarise(a, [members])
@@ -208,11 +296,13 @@ def run_study_job(store: Any, record: Any, progress: Any) -> dict[str, Any]:
 
     settings = get_settings()
     req = StudyRequest.model_validate_json(record.request_json)
-    executor = make_executor(settings.dask_scheduler, settings.member_processes)
+    executor = make_executor(settings.dask_scheduler, settings.member_processes, settings.dask_timeout_s)
     try:
         outcome = run_study(req, executor, progress.report)
-    finally:
-        executor.close()
+    except BaseException:
+        executor.close(abort=True)  # cancelled, past the time limit, a member failed
+        raise
+    executor.close()
     summary = study_summary(outcome)
     folder: Path = store.result_dir(record.id)
     folder.mkdir(parents=True, exist_ok=True)
