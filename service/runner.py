@@ -23,9 +23,14 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
+from models._process import kill_tree, pool_processes, stop_processes
+
 from .store import JobStore
 
 log = logging.getLogger("dropperlife.jobs")
+
+TIMEOUT_GRACE_S = 10.0
+"""How long past the runtime limit a job's worker may take to stop before it is killed [s]."""
 
 
 def _event(event: str, **fields: object) -> str:
@@ -159,16 +164,21 @@ class JobRunner:
         self._wake.set()
 
     def stop(self) -> None:
+        """Stop now (SIGTERM of the server, ``docker stop``): every job worker and what it
+        started is ended within about 3 s; running jobs stay 'running' and are requeued at the
+        next start, where they run again from the beginning."""
         self._stop.set()
         self._wake.set()
+        pool = self._pool
+        processes = pool_processes(pool)
+        for proc in processes:  # members (and their children) first: nothing is left to hold pipes
+            if proc.pid is not None:
+                kill_tree(proc.pid, include_root=False)
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+        stop_processes(processes, grace_s=2.0)
         if self._thread is not None:
             self._thread.join(timeout=5)
-        pool = self._pool
-        if pool is not None:
-            processes = list(getattr(pool, "_processes", {}).values())
-            pool.shutdown(wait=False, cancel_futures=True)
-            for proc in processes:  # running jobs stay 'running' and are requeued at next start
-                proc.terminate()
 
     @property
     def busy(self) -> int:
@@ -209,6 +219,9 @@ class JobRunner:
             job_id, attempt, _ = self._running.pop(fut, ("", 0, 0.0))
             pool = self._pool
         if not job_id:
+            return
+        if self._stop.is_set():  # stopping: the job stays 'running' and is requeued at the next start
+            log.info(_event("job", id=job_id, status="interrupted", attempt=attempt, reason="server stopping"))
             return
         exc = fut.exception()
         if exc is None:
@@ -263,16 +276,23 @@ class JobRunner:
         return None
 
     def _watch_timeouts(self) -> None:
-        """Fail jobs far past the limit even if their worker stopped reporting progress."""
+        """A worker stops its job at the limit itself (it checks every half second); one that
+        has not done so ``TIMEOUT_GRACE_S`` later is stuck: its job fails and the worker is
+        killed with everything it started (the pool then breaks: the other running jobs are
+        queued again)."""
         now = time.monotonic()
         with self._lock:
             items = list(self._running.items())
         for _, (job_id, attempt, t0) in items:
-            if now - t0 > self.timeout_s + 30.0:
-                self.store.finish(
+            if now - t0 > self.timeout_s + TIMEOUT_GRACE_S:
+                stopped = self.store.finish(
                     job_id,
                     attempt,
                     "failed",
                     error=f"the job ran past the runtime limit of {self.timeout_s:g} s "
-                    "(setting DROPPERLIFE_JOB_TIMEOUT_S)",
+                    "(setting DROPPERLIFE_JOB_TIMEOUT_S); its worker did not stop and was killed",
                 )
+                pid = self.store.worker_pid(job_id)
+                if stopped and pid is not None:
+                    log.error(_event("job", id=job_id, status="failed", reason="stuck past the limit", worker=pid))
+                    kill_tree(pid)
