@@ -27,10 +27,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, fields
 from multiprocessing import get_context
 from pathlib import Path
@@ -39,7 +41,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ._process import limit_blas_threads
+from ._process import MemberDied, died_message, limit_blas_threads, pool_processes
 from .dropper import (
     Chain,
     ChainHistory,
@@ -316,8 +318,8 @@ def _attach_shared(shares: Any, stop: Any) -> None:
     The worker's BLAS is kept to one thread: a forked worker inherits the parent's BLAS thread
     pool, whose idle threads spin after every call (the chain's statics use LAPACK) and took
     the other worker's core; with two workers each ran 7 times slower."""
-    limit_blas_threads()
-    _SHARED["shares"], _SHARED["stop"] = shares, stop
+    limit_blas_threads()  # and PR_SET_PDEATHSIG: the worker ends with its parent
+    _SHARED["shares"], _SHARED["stop"], _SHARED["parent"] = shares, stop, os.getppid()
 
 
 def _simulate_batch_shared(
@@ -333,12 +335,14 @@ def _simulate_batch_shared(
 ) -> list[ChainHistory]:
     """:func:`_simulate_batch` in a worker process, its progress in ``shares[slot]`` (shared
     memory the caller reads); stops after the current dropper once the caller sets ``stop``."""
-    shares, stop = _SHARED["shares"], _SHARED["stop"]
+    shares, stop, parent = _SHARED["shares"], _SHARED["stop"], _SHARED["parent"]
 
     def progress(fraction: float) -> None:
         shares[slot] = fraction
         if stop.value:
             raise _Stopped
+        if os.getppid() != parent:  # orphaned (where PR_SET_PDEATHSIG is not): nobody reads the result
+            os._exit(3)
 
     return _simulate_batch(cat, droppers, wire, settings, windows, clamps, fem_stiffness_n_m, progress, sideways_m)
 
@@ -466,10 +470,12 @@ def _run_batches(
                 _, pending = wait(pending, timeout=0.1)
                 if progress is not None:
                     progress(float(np.dot(weight, np.asarray(shares[:]))))
+            return [f.result() for f in futures]
+        except BrokenProcessPool as exc:  # one was killed (out of memory?): say which way it died
+            raise MemberDied(died_message(pool_processes(pool), "a dropper batch process")) from exc
         except BaseException:
             stop.value = 1  # the batches end after their current dropper; the pool then shuts down
             raise
-        return [f.result() for f in futures]
 
 
 # --------------------------------------------------------------------------------------------

@@ -74,3 +74,95 @@ def test_member_processes_end_with_their_parent(tmp_path: Path, delay: float, li
     for p in survivors:  # do not leave them to the next test
         os.kill(p, signal.SIGKILL)
     assert not survivors
+
+
+BATCHES = """
+import sys, time
+import models.dropper_line as dl
+from models.en50318 import run_reference
+from models.presets import EN50318_LINE
+
+batch = dl._simulate_batch
+
+def held(*args, **kwargs):  # in the forked batch processes: time for the test to act
+    time.sleep(float(sys.argv[2]))
+    return batch(*args, **kwargs)
+
+dl._simulate_batch = held
+
+if __name__ == "__main__":
+    catenary, _ = run_reference(300)
+    open(sys.argv[1], "w").write("ready")
+    try:
+        dl.simulate_line(catenary, [4, 8, 9, 13], line=EN50318_LINE, workers=2)
+    except Exception as exc:
+        print(f"{type(exc).__name__}: {exc}", flush=True)
+        sys.exit(2)
+    print("done", flush=True)
+"""
+
+
+@pytest.fixture
+def batches(tmp_path: Path):
+    """A process running simulate_line(workers=2) whose two forked batch processes are held;
+    yields (the process, their pids)."""
+    import psutil
+
+    script = tmp_path / "batches.py"
+    script.write_text(BATCHES)
+    root = Path(__file__).resolve().parents[1]
+    ready = tmp_path / "ready"
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(ready), "60"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        cwd=root,
+        env={**os.environ, "PYTHONPATH": str(root)},
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            children = psutil.Process(proc.pid).children() if ready.exists() else []
+            if len(children) == 2:
+                break
+            time.sleep(0.05)
+        assert len(children) == 2, "the batch processes did not start"
+        yield proc, [c.pid for c in children]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(10)
+
+
+def _gone_within(pids: list[int], timeout_s: float) -> list[int]:
+    deadline = time.monotonic() + timeout_s
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    survivors = [p for p in pids if alive(p)]
+    for p in survivors:
+        os.kill(p, signal.SIGKILL)
+    return survivors
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux only")
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["kill-9", "sigterm"])
+def test_the_dropper_batch_processes_end_with_their_parent(batches, sig: int) -> None:
+    """The forked batch processes of simulate_line(workers > 1) hold copies of their parent's
+    pipes: left alive, they kept a killed job worker's pool from noticing its death."""
+    proc, children = batches
+    proc.send_signal(sig)
+    proc.wait(10)
+    assert not _gone_within(children, 10.0)
+
+
+@pytest.mark.slow
+def test_a_killed_batch_process_fails_simulate_line_with_its_exit_code(batches) -> None:
+    proc, children = batches
+    t0 = time.monotonic()
+    os.kill(children[0], signal.SIGKILL)
+    out, _ = proc.communicate(timeout=30)
+    assert time.monotonic() - t0 < 10.0
+    assert proc.returncode == 2, out
+    assert b"MemberDied: a dropper batch process died (exit code -9: killed, or out of memory)" in out, out
+    assert not _gone_within(children, 10.0)
