@@ -105,6 +105,7 @@ def wait_result(future: Any, waiting: Callable[[], None], pool: Any = None, poll
         except TimeoutError:
             if future.done():  # the task itself raised TimeoutError
                 raise
+            wake_if_one_died(pool)
             waiting()
         except BrokenProcessPool as exc:
             raise MemberDied(died_message(pool_processes(pool))) from exc
@@ -144,3 +145,21 @@ def kill_tree(pid: int, include_root: bool = True) -> None:
             os.kill(p, signal.SIGKILL)
         except OSError:
             pass
+
+
+def wake_if_one_died(pool: Any) -> bool:
+    """Make a ``ProcessPoolExecutor`` notice a dead process; True if one is dead.
+
+    The pool's manager thread waits on the processes it knew when it last woke up, and
+    ``submit`` wakes it *before* starting the process for the task: a process started by a later
+    submission that dies is not noticed until some task ends (measured: a killed member failed
+    its job only when the other member finished, 6-7 s later). Woken, the thread looks again and
+    breaks the pool as it should."""
+    dead = any(p.exitcode not in (None, 0) for p in pool_processes(pool))
+    wakeup = getattr(pool, "_executor_manager_thread_wakeup", None)
+    if dead and wakeup is not None:
+        try:
+            wakeup.wakeup()
+        except (OSError, ValueError):  # already shut down
+            pass
+    return dead

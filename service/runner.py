@@ -23,7 +23,7 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
-from models._process import kill_tree, pool_processes, stop_processes
+from models._process import kill_tree, pool_processes, stop_processes, wake_if_one_died
 
 from .store import JobStore
 
@@ -189,6 +189,7 @@ class JobRunner:
         while not self._stop.is_set():
             try:
                 self._dispatch()
+                wake_if_one_died(self._pool)  # a dead worker fails or requeues its job at once
                 self._watch_timeouts()
             except Exception:  # pragma: no cover - keep dispatching whatever happens
                 log.exception("dispatcher error")

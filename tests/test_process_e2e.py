@@ -172,77 +172,116 @@ def dirs(tmp_path: Path) -> Iterator[tuple[Path, Path]]:
 STAGES = ["catenary", "droppers", "fatigue"]
 
 
+def hold(probe_dir: Path, stage: str) -> None:
+    """From now on the probe holds the members in ``stage`` ('' = none); earlier marks cleared."""
+    for f in probe_dir.glob("*.*"):
+        f.unlink()
+    (probe_dir / "STAGE").write_text(stage)
+
+
 @pytest.mark.parametrize("kind", list(KINDS))
-@pytest.mark.parametrize("stage", STAGES)
 @pytest.mark.parametrize("how", ["kill-server", "sigterm-server"])
-def test_server_killed_or_stopped_leaves_no_process_and_the_job_reruns_identically(
-    kind: str, stage: str, how: str, dirs: tuple[Path, Path], uninterrupted: dict[str, Any]
+def test_server_killed_or_stopped_in_each_stage_leaves_no_process_and_the_job_reruns_identically(
+    kind: str, how: str, dirs: tuple[Path, Path], uninterrupted: dict[str, Any]
 ) -> None:
+    """One job, interrupted in the catenary, then (requeued) in the droppers, then in the fatigue
+    stage; its fourth attempt runs through and gives the uninterrupted result."""
     data_dir, probe_dir = dirs
-    server = Server(data_dir, **probe_env(probe_dir, stage))
-    server.start()
+    server = Server(data_dir, **probe_env(probe_dir, None))
+    job_id = ""
     try:
-        assert server.proc is not None
-        with server.client() as c:
-            job_id = c.post(KINDS[kind][0], json=KINDS[kind][1]).json()["id"]
+        for stage in STAGES:
+            hold(probe_dir, stage)
+            server.start()
+            assert server.proc is not None
+            if not job_id:
+                with server.client() as c:
+                    job_id = c.post(KINDS[kind][0], json=KINDS[kind][1]).json()["id"]
             members = wait_stage(probe_dir, stage)
             procs = descendants(server.proc.pid)
             assert set(members) <= set(procs) and worker_pid(data_dir, job_id) in procs, (members, procs)
-        t0 = time.monotonic()
-        if how == "kill-server":
-            server.kill()
-        else:
-            server.proc.send_signal(signal.SIGTERM)  # as docker stop: the server alone
-            server.proc.wait(timeout=DEADLINE_S + 5)
-            exited = time.monotonic() - t0
-            assert exited < DEADLINE_S, f"the server took {exited:.1f} s to stop"
-        took, left = wait_gone(procs)
-        assert not left, f"left {took:.1f} s after the {how}: {describe(left)}"
-        print(f"{kind} {stage} {how}: every process gone {time.monotonic() - t0:.2f} s after")
-
-        for f in probe_dir.iterdir():
-            f.unlink()
-        server.env["DROPPERLIFE_PROBE_STAGE"] = ""
+            t0 = time.monotonic()
+            if how == "kill-server":
+                server.kill()
+            else:
+                server.proc.send_signal(signal.SIGTERM)  # as docker stop: the server alone
+                server.proc.wait(timeout=DEADLINE_S + 5)
+                exited = time.monotonic() - t0
+                assert exited < DEADLINE_S, f"the server took {exited:.1f} s to stop"
+            took, left = wait_gone(procs)
+            assert not left, f"left {took:.1f} s after the {how} in the {stage} stage: {describe(left)}"
+            print(f"{kind} {stage} {how}: all {len(procs)} processes gone {time.monotonic() - t0:.2f} s after")
+        hold(probe_dir, "")
         server.start()
         with server.client() as c:
             _, job = wait_job(c, kind, job_id, ("succeeded", "failed"))
             assert job["status"] == "succeeded", job
             assert result_of(c, kind, job_id) == uninterrupted[kind]
-        assert attempts(data_dir, job_id) == 2
+        assert attempts(data_dir, job_id) == 4
     finally:
         server.stop()
 
 
 @pytest.mark.parametrize("kind", list(KINDS))
-@pytest.mark.parametrize("stage", STAGES)
 @pytest.mark.parametrize("victim", ["job-worker", "member"])
-def test_a_killed_worker_or_member_fails_its_job_within_seconds_and_leaves_no_process(
-    kind: str, stage: str, victim: str, dirs: tuple[Path, Path]
+def test_a_killed_worker_or_member_in_each_stage_fails_its_job_within_seconds_and_leaves_no_process(
+    kind: str, victim: str, dirs: tuple[Path, Path]
 ) -> None:
     data_dir, probe_dir = dirs
-    server = Server(data_dir, **probe_env(probe_dir, stage))
+    server = Server(data_dir, **probe_env(probe_dir, None))
     server.start()
     try:
-        assert server.proc is not None
         with server.client() as c:
-            job_id = c.post(KINDS[kind][0], json=KINDS[kind][1]).json()["id"]
-            members = wait_stage(probe_dir, stage)
-            worker = worker_pid(data_dir, job_id)
-            procs = descendants(worker)
-            target = worker if victim == "job-worker" else members[0]
-            os.kill(target, signal.SIGKILL)
-            took, job = wait_job(c, kind, job_id, ("failed", "queued", "succeeded"), timeout_s=60)
-            assert took < DEADLINE_S, f"the job noticed the killed {victim} after {took:.1f} s: {job}"
-            assert job["status"] == "failed" and "died" in job["error"] and "exit code -9" in job["error"], job
-            gone, left = wait_gone({p: t for p, t in procs.items() if p != worker} if victim == "member" else procs)
-            assert not left, f"left {gone:.1f} s after the kill: {describe(left)}"
-            print(f"{kind} {stage} kill {victim}: failed {took:.2f} s after ({job['error']}); no process left")
-            # the server goes on
-            r = c.post(KINDS[kind][0], json={**KINDS[kind][1], "traffic": {"trains_per_day": 51}})
-            for f in probe_dir.iterdir():
-                f.unlink()
-            _, job = wait_job(c, kind, r.json()["id"], ("succeeded", "failed"))
+            for n, stage in enumerate(STAGES):
+                hold(probe_dir, stage)
+                body = {**KINDS[kind][1], "traffic": {"trains_per_day": 50 + n}}  # a new job each time
+                job_id = c.post(KINDS[kind][0], json=body).json()["id"]
+                members = wait_stage(probe_dir, stage)
+                worker = worker_pid(data_dir, job_id)
+                procs = descendants(worker)
+                os.kill(worker if victim == "job-worker" else members[0], signal.SIGKILL)
+                took, job = wait_job(c, kind, job_id, ("failed", "queued", "succeeded"), timeout_s=60)
+                assert took < DEADLINE_S, f"the job noticed the killed {victim} after {took:.1f} s: {job}"
+                assert job["status"] == "failed" and "died" in job["error"] and "exit code -9" in job["error"], job
+                gone, left = wait_gone(procs if victim == "job-worker" else {p: procs[p] for p in procs if p != worker})
+                assert not left, f"left {gone:.1f} s after the kill: {describe(left)}"
+                print(f"{kind} {stage} kill {victim}: failed {took:.2f} s after ({job['error']}); no process left")
+            hold(probe_dir, "")  # the server goes on
+            job_id = c.post(KINDS[kind][0], json={**KINDS[kind][1], "traffic": {"trains_per_day": 60}}).json()["id"]
+            _, job = wait_job(c, kind, job_id, ("succeeded", "failed"))
             assert job["status"] == "succeeded", job
+    finally:
+        server.stop()
+
+
+def test_a_killed_worker_started_by_a_later_job_is_noticed_at_once(dirs: tuple[Path, Path]) -> None:
+    """The pool starts a worker per submission, after waking its manager thread, which then
+    does not watch the new worker: killed, its job stayed 'running' until another job ended
+    (for ever, with long jobs). The runner wakes the pool when one of its workers is dead."""
+    data_dir, probe_dir = dirs
+    server = Server(data_dir, **probe_env(probe_dir, None, hold_s=300.0, DROPPERLIFE_WORKERS="2"))
+    server.start()
+    try:
+        with server.client() as c:
+            hold(probe_dir, "droppers")
+            first = c.post("/v1/assessments", json=SMALL).json()["id"]
+            wait_stage(probe_dir, "droppers")
+            second = c.post("/v1/assessments", json={**SMALL, "traffic": {"trains_per_day": 51}}).json()["id"]
+            deadline = time.monotonic() + 60
+            while len(list(probe_dir.glob("droppers.*"))) < 4 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            worker = worker_pid(data_dir, second)
+            procs = descendants(worker)
+            os.kill(worker, signal.SIGKILL)
+            took, job = wait_job(c, "assessment", second, ("failed", "succeeded"), timeout_s=60)
+            assert took < DEADLINE_S and job["status"] == "failed" and "died" in job["error"], (took, job)
+            _, left = wait_gone(procs)
+            assert not left, describe(left)
+            hold(probe_dir, "")
+            _, job = wait_job(c, "assessment", first, ("succeeded", "failed"))
+            assert job["status"] == "succeeded", job  # queued again when the pool broke, then run through
+            print(f"the later job's worker killed: failed {took:.2f} s after; the other job ran again")
+        assert attempts(data_dir, first) == 2
     finally:
         server.stop()
 

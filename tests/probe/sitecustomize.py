@@ -2,9 +2,9 @@
 
 With ``DROPPERLIFE_PROBE_DIR`` set, the stages of a member (:func:`models.assessment.run_member`:
 catenary, droppers, fatigue) each leave a file ``<stage>.<pid>`` in that folder when they start,
-and the stage named by ``DROPPERLIFE_PROBE_STAGE`` then sleeps ``DROPPERLIFE_PROBE_HOLD_S``
-seconds, so that a test can kill processes while a member is in that stage. The sleep changes
-no result. Nothing is patched without the variable.
+and the stage named in the file ``STAGE`` of that folder (else by ``DROPPERLIFE_PROBE_STAGE``)
+then sleeps ``DROPPERLIFE_PROBE_HOLD_S`` seconds, so that a test can kill processes while a
+member is in that stage. The sleep changes no result. Nothing is patched without the variable.
 """
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ _state = {"fatigue_seen": False}
 def _mark(stage: str) -> None:
     assert _DIR is not None
     Path(_DIR, f"{stage}.{os.getpid()}").write_text(str(time.time()))
-    if os.environ.get("DROPPERLIFE_PROBE_STAGE") == stage:
+    held = Path(_DIR, "STAGE")  # a test may change the held stage while the server runs
+    if (held.read_text().strip() if held.exists() else os.environ.get("DROPPERLIFE_PROBE_STAGE")) == stage:
         time.sleep(float(os.environ.get("DROPPERLIFE_PROBE_HOLD_S", "5")))
 
 
