@@ -375,14 +375,14 @@ def probed_cluster(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[
         yield cluster.scheduler_address, probe_dir
 
 
-@pytest.mark.parametrize("how", ["kill-server", "sigterm-server", "kill-job-worker", "kill-dask-worker"])
+@pytest.mark.parametrize("how", ["kill-server", "sigterm-server", "kill-dask-worker"])
 def test_a_study_on_dask_survives_or_fails_cleanly(
     how: str, tmp_path: Path, probed_cluster: tuple[str, Path], uninterrupted: dict[str, Any]
 ) -> None:
     """On Dask the members run in the cluster's processes, not the server's: a killed server or
     job worker leaves none of its own; the requeued study gives the local pool's result; a killed
-    Dask worker's task is rerun by the cluster and the study still gives it; a killed job worker
-    fails its job."""
+    Dask worker's task is rerun by the cluster and the study still gives it. (A killed job worker
+    is the runner's business whatever the executor: the tests above.)"""
     address, probe_dir = probed_cluster
     data_dir = tmp_path / "data"
     server = Server(data_dir, DROPPERLIFE_DASK_SCHEDULER=address, DROPPERLIFE_WORKERS="1")
@@ -394,12 +394,6 @@ def test_a_study_on_dask_survives_or_fails_cleanly(
             members = wait_stage(probe_dir, "droppers")
             procs = descendants(server.proc.pid)
             t0 = time.monotonic()
-            if how == "kill-job-worker":
-                os.kill(worker_pid(data_dir, job_id), signal.SIGKILL)
-                took, job = wait_job(c, "study", job_id, ("failed", "succeeded"), timeout_s=60)
-                assert took < DEADLINE_S and job["status"] == "failed" and "died" in job["error"], job
-                print(f"dask, {how}: failed {took:.2f} s after: {job['error']}")
-                return
             if how == "kill-dask-worker":
                 os.kill(members[0], signal.SIGKILL)
                 _, job = wait_job(c, "study", job_id, ("failed", "succeeded"))
