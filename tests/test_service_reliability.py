@@ -16,6 +16,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from fatigue import preset_curve
+from models._process import MemberDied
 from models.assessment import Assessment, FatigueSetup, TrainType, assess
 from models.line import Wire
 from models.pantograph import Pantograph, Train
@@ -186,6 +187,8 @@ def test_a_job_that_fails_says_why_without_python_text() -> None:
     assert internal.startswith("internal error in the droppers stage") and "KeyError" not in internal
     numeric = failure_message(RuntimeError("contact/slack active set did not settle within one step"), "catenary")
     assert numeric.startswith("the simulation failed in the catenary stage: contact/slack") and "time_step_s" in numeric
+    died = failure_message(MemberDied("a member process died (exit code -9: killed, or out of memory)"), "catenary")
+    assert died == "a member process died (exit code -9: killed, or out of memory) in the catenary stage"
     physical = failure_message(ValueError("catenary: no dropper is stretched in the static state"), "droppers")
     assert physical == (
         "the input cannot be simulated in the droppers stage: catenary: no dropper is stretched in the static state"
