@@ -13,6 +13,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from . import __version__
 from .convert import SpecError
+from .metrics import Metrics
 from .middleware import RequestContext, body_too_large_message, error_body, internal_error, json_line
 from .routers import assessments, fatigue, health, presets, studies
 from .runner import JobRunner
@@ -113,7 +114,9 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
         )
 
     app.add_exception_handler(Exception, internal_error)
-    app.add_middleware(RequestContext, max_body_bytes=settings.max_request_bytes)
+    metrics = Metrics(store)
+    app.state.metrics = metrics
+    app.add_middleware(RequestContext, max_body_bytes=settings.max_request_bytes, observe=metrics.observe)
 
     app.include_router(assessments.router)
     app.include_router(studies.router)

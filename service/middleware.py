@@ -27,6 +27,8 @@ from starlette.responses import JSONResponse, Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 log = logging.getLogger("dropperlife.http")
+Observe = Callable[[str, str, int, float], None]
+"""(method, route template, status, seconds) of a finished request."""
 
 REQUEST_ID_HEADER = "X-Request-ID"
 _CLIENT_ID = re.compile(r"[A-Za-z0-9._:-]{1,128}")
@@ -63,9 +65,10 @@ class RequestContext:
     new one), echo it on the response, hold the body to ``max_body_bytes`` and log one JSON line
     per request."""
 
-    def __init__(self, app: ASGIApp, max_body_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_body_bytes: int, observe: Observe | None = None) -> None:
         self.app = app
         self.max_body_bytes = max_body_bytes
+        self.observe = observe
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -106,14 +109,19 @@ class RequestContext:
             else:
                 await self.app(scope, receive_within_limit, send_with_id)
         finally:
+            seconds = time.perf_counter() - t0
+            route = getattr(scope.get("route"), "path", None) or "unmatched"
+            if self.observe is not None:
+                self.observe(str(scope.get("method")), route, status, seconds)
             log.info(
                 json_line(
                     event="request",
                     request_id=request_id,
                     method=scope.get("method"),
                     path=scope.get("path"),
+                    route=route,
                     status=status,
-                    ms=round(1000 * (time.perf_counter() - t0), 1),
+                    ms=round(1000 * seconds, 1),
                 )
             )
 

@@ -198,6 +198,17 @@ class JobRunner:
             self._thread.join(timeout=5)
 
     @property
+    def ready(self) -> str | None:
+        """None when jobs can run, else why not (readiness)."""
+        if self._thread is None:
+            return "the job runner is not started"
+        if not self._thread.is_alive() or self._stop.is_set():
+            return "the job dispatcher has stopped"
+        if self._pool is None:
+            return "there is no worker pool"
+        return None
+
+    @property
     def busy(self) -> int:
         with self._lock:
             return len(self._running)

@@ -278,6 +278,26 @@ class JobStore:
             ).fetchall()
         return [JobRecord.from_row(r) for r in rows]
 
+    def statistics(self) -> tuple[dict[tuple[str, str], int], dict[tuple[str, str], tuple[int, float]]]:
+        """Jobs by (kind, status), and (count, total seconds) of each (kind, stage) of the
+        succeeded jobs (for the metrics)."""
+        with self._connect() as con:
+            counts = {
+                (r["kind"], r["status"]): int(r["n"])
+                for r in con.execute("SELECT kind, status, COUNT(*) AS n FROM jobs GROUP BY kind, status")
+            }
+            stages: dict[tuple[str, str], tuple[int, float]] = {}
+            for r in con.execute("SELECT kind, timings_json FROM jobs WHERE status = 'succeeded'"):
+                for stage, seconds in json.loads(r["timings_json"] or "{}").items():
+                    n, total = stages.get((r["kind"], stage), (0, 0.0))
+                    stages[(r["kind"], stage)] = (n + 1, total + float(seconds))
+        return counts, stages
+
+    def ping(self) -> None:
+        """Raise if the database cannot be read (readiness)."""
+        with self._connect() as con:
+            con.execute("SELECT 1 FROM jobs LIMIT 1").fetchall()
+
     def purge(self, job_id: str) -> bool:
         """Delete a finished (succeeded, failed or cancelled) job and its result files; False if
         it is queued, running or unknown."""
