@@ -31,6 +31,7 @@ Observe = Callable[[str, str, int, float], None]
 """(method, route template, status, seconds) of a finished request."""
 
 REQUEST_ID_HEADER = "X-Request-ID"
+PROBES = frozenset({"/health", "/ready", "/metrics"})
 _CLIENT_ID = re.compile(r"[A-Za-z0-9._:-]{1,128}")
 
 
@@ -113,7 +114,8 @@ class RequestContext:
             route = getattr(scope.get("route"), "path", None) or "unmatched"
             if self.observe is not None:
                 self.observe(str(scope.get("method")), route, status, seconds)
-            log.info(
+            log.log(
+                logging.DEBUG if route in PROBES else logging.INFO,  # probes every few seconds: debug
                 json_line(
                     event="request",
                     request_id=request_id,
@@ -122,7 +124,7 @@ class RequestContext:
                     route=route,
                     status=status,
                     ms=round(1000 * seconds, 1),
-                )
+                ),
             )
 
 

@@ -145,6 +145,11 @@ def _worker_init() -> None:  # pragma: no cover - runs in the workers
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from models._process import end_with_parent
 
+    from .logs import configure
+    from .settings import get_settings
+
+    configure(get_settings().log_level)  # a worker's log lines are JSON with time and level too
+
     end_with_parent()  # a job worker (and, through theirs, its member processes) ends with the server
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -62,7 +62,7 @@ class Settings(BaseSettings):
     max_simulated_s: float = Field(120.0, gt=0, description="Longest simulated passage")
     max_time_steps: int = Field(400_000, ge=1)
     max_history_samples: int = Field(5_000_000, ge=1, description="Longest load history for /v1/fatigue")
-    log_level: str = Field("info")
+    log_level: Literal["debug", "info", "warning", "error"] = Field("info", description="Least level logged")
 
     @field_validator("api_keys", mode="before")
     @classmethod

@@ -83,3 +83,56 @@ def test_ready_counts_the_dask_workers(tmp_path: Path) -> None:
             r = c.get("/ready")
     assert r.status_code == 200, r.json()
     assert r.json()["dask"] == {"ok": True, "address": cluster.scheduler_address, "workers": 2}
+
+
+def test_the_server_logs_one_json_line_per_event(tmp_path: Path) -> None:
+    """Run as deployed (``python -m service``): every line on stderr is one JSON object with time
+    and level; each request is logged once (uvicorn's access log is off), probes only at debug."""
+    import json
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    import httpx
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {
+        **os.environ,
+        "DROPPERLIFE_DATA_DIR": str(tmp_path / "data"),
+        "DROPPERLIFE_PORT": str(port),
+        "DROPPERLIFE_WORKERS": "1",
+        "DROPPERLIFE_LOG_LEVEL": "info",
+    }
+    log_path = tmp_path / "server.log"
+    with log_path.open("wb") as log:
+        proc = subprocess.Popen([sys.executable, "-m", "service"], env=env, stderr=log, stdout=log)
+        try:
+            url = f"http://127.0.0.1:{port}"
+            for _ in range(300):
+                try:
+                    if httpx.get(f"{url}/health", timeout=1).status_code == 200:
+                        break
+                except httpx.HTTPError:
+                    time.sleep(0.1)
+            httpx.get(f"{url}/health")
+            assert httpx.get(f"{url}/v1/assessments/nope", headers={"X-Request-ID": "find-me"}).status_code == 404
+            assert httpx.post(f"{url}/v1/fatigue", json={"force_n": [0, 100, 0]}).status_code == 200
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(timeout=20)
+    lines = [line for line in log_path.read_text().splitlines() if line.strip()]
+    events = [json.loads(line) for line in lines]  # every line is JSON
+    assert all({"ts", "level", "logger"} <= e.keys() for e in events)
+    requests = [e for e in events if e.get("event") == "request"]
+    assert [(e["method"], e["route"], e["status"]) for e in requests] == [
+        ("GET", "/v1/assessments/{job_id}", 404),
+        ("POST", "/v1/fatigue", 200),
+    ]  # health probes are at debug; nothing from uvicorn's access log
+    assert requests[0]["request_id"] == "find-me"
+    assert any(e.get("event") == "startup" for e in events) and any(e.get("event") == "shutdown" for e in events)
+    assert not any("leaked" in e.get("message", "") for e in events)
