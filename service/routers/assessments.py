@@ -8,11 +8,11 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, HTTPException, Query, Request, Response
 
-from .. import plots
+from .. import exports, plots
 from ..convert import Assessment, LimitError, assessment_from_request, check_statics
 from ..deps import RunnerDep, SettingsDep, StoreDep
 from ..middleware import JsonRoute
-from ..pipeline import load_arrays, load_table
+from ..pipeline import ARRAYS, load_arrays, load_table
 from ..schemas import (
     EXAMPLE_ASSESSMENT,
     EXAMPLE_ONE_TRAIN,
@@ -213,6 +213,82 @@ def list_droppers(job_id: str, store: StoreDep, request: Request, response: Resp
     if (not_modified := jobs.cached(request, response, job)) is not None:
         return not_modified
     return load_table(store.result_dir(job_id))
+
+
+CSV = "text/csv; charset=utf-8"
+CSV_RESPONSE: dict[int | str, dict[str, Any]] = {200: {"content": {"text/csv": {}}}}
+
+
+def _download(content: bytes | str, media_type: str, job: JobRecord, name: str, request: Request) -> Response:
+    headers = {
+        "ETag": jobs.etag(job)[:-1] + f':{name}"',
+        "Cache-Control": "private, max-age=86400",
+        "Content-Disposition": f'attachment; filename="{job.id}-{name}"',
+    }
+    if headers["ETag"] in [t.strip() for t in request.headers.get("if-none-match", "").split(",")]:
+        return Response(status_code=304, headers=headers)
+    return Response(content=content, media_type=media_type, headers=headers)
+
+
+@router.get(
+    "/{job_id}/droppers.csv",
+    operation_id="exportDroppers",
+    summary="The dropper table as CSV (the JSON's fields as columns, units in their names)",
+    response_class=Response,
+    responses=CSV_RESPONSE,
+)
+def export_droppers(job_id: str, store: StoreDep, request: Request) -> Response:
+    job = _done(store, job_id)
+    return _download(exports.table_csv(load_table(store.result_dir(job_id))), CSV, job, "droppers.csv", request)
+
+
+@router.get(
+    "/{job_id}/arrays.npz",
+    operation_id="exportArrays",
+    summary="Every stored array of the job (histories, cycles, every member's damage) as NumPy NPZ",
+    response_class=Response,
+    responses={200: {"content": {"application/octet-stream": {}}}},
+)
+def export_arrays(job_id: str, store: StoreDep, request: Request) -> Response:
+    job = _done(store, job_id)
+    data = (store.result_dir(job_id) / ARRAYS).read_bytes()
+    return _download(data, "application/octet-stream", job, "arrays.npz", request)
+
+
+def _dropper_index(store: JobStore, job_id: str, dropper_id: str) -> int:
+    ids = [row["id"] for row in load_table(store.result_dir(job_id))]
+    if dropper_id not in ids:
+        raise HTTPException(404, detail=f"no dropper {dropper_id!r} in assessment {job_id}")
+    return ids.index(dropper_id)
+
+
+@router.get(
+    "/{job_id}/droppers/{dropper_id}/histories.csv",
+    operation_id="exportDropperHistories",
+    summary="One dropper's multibody force and moment histories (one passage, full resolution) as CSV",
+    response_class=Response,
+    responses=CSV_RESPONSE,
+)
+def export_histories(job_id: str, dropper_id: str, store: StoreDep, request: Request) -> Response:
+    job = _done(store, job_id)
+    j = _dropper_index(store, job_id, dropper_id)
+    text = exports.histories_csv(load_arrays(store.result_dir(job_id)), j)
+    return _download(text, CSV, job, f"{dropper_id}-histories.csv", request)
+
+
+@router.get(
+    "/{job_id}/droppers/{dropper_id}/cycles.csv",
+    operation_id="exportDropperCycles",
+    summary="One dropper's rainflow cycles at its critical end (one passage) as CSV, in the curve's unit",
+    response_class=Response,
+    responses=CSV_RESPONSE,
+)
+def export_cycles(job_id: str, dropper_id: str, store: StoreDep, request: Request) -> Response:
+    job = _done(store, job_id)
+    j = _dropper_index(store, job_id, dropper_id)
+    unit = str(((job.summary or {}).get("curve") or {}).get("amplitude_unit", "N"))
+    text = exports.cycles_csv(load_arrays(store.result_dir(job_id)), j, unit)
+    return _download(text, CSV, job, f"{dropper_id}-cycles.csv", request)
 
 
 @router.get(

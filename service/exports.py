@@ -1,0 +1,75 @@
+"""Data exports of a finished assessment: CSV (units in every column name) and the stored NPZ.
+
+Pure functions from the stored table and arrays to text; the CSV columns are the JSON's field
+names (which carry their units), nested fields flattened with ``.`` (``life_years_ci95.low``,
+``damage_per_passage_by_type.<train type>``, ``remaining.due_year``).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+
+def flatten(row: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """One level of columns: nested objects joined with ``.``; pairs as ``.low``/``.high``."""
+    out: dict[str, Any] = {}
+    for key, value in row.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten(value, f"{name}."))
+        elif isinstance(value, list | tuple) and len(value) == 2 and key.endswith("ci95"):
+            out[f"{name}.low"], out[f"{name}.high"] = value
+        else:
+            out[name] = value
+    return out
+
+
+def to_csv(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    """RFC 4180 text; None is an empty field, floats at full precision (``repr``)."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\r\n")
+    writer.writerow(header)
+    for row in rows:
+        writer.writerow(["" if v is None else repr(v) if isinstance(v, float) else v for v in row])
+    return buf.getvalue()
+
+
+def table_csv(table: Sequence[Mapping[str, Any]]) -> str:
+    """The dropper table, one row per dropper (columns in the order of the first row; a column
+    a row lacks, such as ``remaining.*`` when null, is empty)."""
+    flat = [flatten(row) for row in table]
+    header: list[str] = []
+    for row in flat:
+        header += [k for k in row if k not in header]
+    return to_csv(header, ([row.get(k) for k in header] for row in flat))
+
+
+def histories_csv(arrays: Mapping[str, npt.NDArray[Any]], j: int) -> str:
+    """Dropper ``j``'s multibody histories of the stored passage, at full resolution."""
+    n = int(arrays["mb_samples"][j])
+    columns = {
+        "time_s": arrays["mb_time_s"][j][:n],
+        "top_force_n": arrays["mb_top_force_n"][j, :n],
+        "bottom_force_n": arrays["mb_bottom_force_n"][j, :n],
+        "top_moment_nm": arrays["mb_top_moment_nm"][j, :n],
+        "bottom_moment_nm": arrays["mb_bottom_moment_nm"][j, :n],
+    }
+    return to_csv(list(columns), zip(*(np.asarray(c, dtype=float).tolist() for c in columns.values()), strict=True))
+
+
+def cycles_csv(arrays: Mapping[str, npt.NDArray[Any]], j: int, unit: str) -> str:
+    """Dropper ``j``'s rainflow cycles at its critical end, in the curve's amplitude ``unit``."""
+    lo, hi = int(arrays["cycle_offsets"][j]), int(arrays["cycle_offsets"][j + 1])
+    suffix = {"N": "n", "MPa": "mpa"}.get(unit, unit.lower())
+    columns = {
+        f"range_{suffix}": arrays["cycle_ranges"][lo:hi],
+        f"mean_{suffix}": arrays["cycle_means"][lo:hi],
+        "count": arrays["cycle_counts"][lo:hi],
+    }
+    return to_csv(list(columns), zip(*(np.asarray(c, dtype=float).tolist() for c in columns.values()), strict=True))
