@@ -136,3 +136,19 @@ def test_the_server_logs_one_json_line_per_event(tmp_path: Path) -> None:
     assert requests[0]["request_id"] == "find-me"
     assert any(e.get("event") == "startup" for e in events) and any(e.get("event") == "shutdown" for e in events)
     assert not any("leaked" in e.get("message", "") for e in events)
+
+
+def test_the_docs_are_served_with_local_assets(tmp_path: Path) -> None:
+    """/docs and /redoc load their scripts from the app, so they render offline (no CDN)."""
+    with TestClient(create_app(Settings(data_dir=tmp_path), start_runner=False)) as c:
+        for page, assets in (
+            ("/docs", ["/docs-assets/swagger-ui-bundle.js", "/docs-assets/swagger-ui.css"]),
+            ("/redoc", ["/docs-assets/redoc.standalone.js"]),
+        ):
+            html = c.get(page).text
+            assert "http://" not in html.replace("http://www.w3.org", "") and "https://" not in html, page
+            for asset in assets:
+                assert asset in html
+                r = c.get(asset)
+                assert r.status_code == 200 and len(r.content) > 100_000, asset
+        assert "/openapi.json" in c.get("/docs").text
