@@ -22,10 +22,17 @@ from typing import Any
 import schemathesis
 from hypothesis import HealthCheck, Phase, given, settings
 from schemathesis import GenerationMode
-from schemathesis.checks import not_a_server_error, response_schema_conformance
+from schemathesis.checks import not_a_server_error, response_schema_conformance, status_code_conformance
 
 from service.app import create_app
 from service.settings import Settings
+
+
+def checks_for(operation: Any) -> list[Any]:
+    """No 5xx, and every response as documented; /ready answers its documented 503 here, where
+    the app runs without job workers (not ready by design)."""
+    conformance = [response_schema_conformance, status_code_conformance]
+    return conformance if operation.label == "GET /ready" else [not_a_server_error, *conformance]
 
 
 def fuzz_operation(
@@ -46,7 +53,7 @@ def fuzz_operation(
         response = case.call()
         counts[(op.label, response.status_code)] += 1
         try:
-            case.validate_response(response, checks=[not_a_server_error, response_schema_conformance])
+            case.validate_response(response, checks=checks_for(op))
         except Exception as exc:  # every failure is counted and printed
             failures.append({"operation": op.label, "status": response.status_code, "failure": str(exc)[:600]})
 

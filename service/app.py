@@ -15,7 +15,7 @@ from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from . import __version__
+from . import __version__, openapi
 from .convert import SpecError
 from .metrics import Metrics
 from .middleware import RequestContext, body_too_large_message, error_body, internal_error, json_line
@@ -159,6 +159,7 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
     app.add_middleware(RequestContext, max_body_bytes=settings.max_request_bytes, observe=metrics.observe)
 
     add_offline_docs(app)
+    openapi.install(app)
     app.include_router(assessments.router)
     app.include_router(studies.router)
     app.include_router(fatigue.router)

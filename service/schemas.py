@@ -395,6 +395,19 @@ class AssessmentRequest(Strict):
 
 # --- responses ------------------------------------------------------------------------------
 
+
+class ErrorItem(BaseModel):
+    loc: list[str | int] = Field(description="Where: ['body', field, ...], ['query', name], ['header', name] or []")
+    msg: str = Field(description="What is wrong and why, for a person to read")
+    type: str = Field(description="Machine-readable kind (e.g. value_error, limit_exceeded, not_found, queue_full)")
+
+
+class ErrorResponse(BaseModel):
+    """Every error (4xx and 5xx) of the API has this shape."""
+
+    detail: list[ErrorItem] = Field(description="One or more errors")
+
+
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 Stage = Literal["members", "catenary", "droppers", "fatigue"]
 
@@ -403,7 +416,7 @@ class DropperLife(BaseModel):
     """A dropper's expected damage and life over the ensemble, with their confidence."""
 
     id: str = Field(description="'span-k': dropper k (1-based) of span `span`")
-    span: int
+    span: int = Field(description="Span of the dropper (1-based, along the line)")
     position_m: float = Field(description="Position along the line from its first support [m]")
     edge: Literal["run-in", "run-out"] | None = Field(
         description="In a run-in or run-out span (its loads show the model's start or end, not the line)"
@@ -413,7 +426,7 @@ class DropperLife(BaseModel):
     damage_per_passage: float = Field(
         description="Expected damage per train passage (per year / passages a year; one type: its mean)"
     )
-    damage_per_passage_se: float
+    damage_per_passage_se: float = Field(description="Standard error of the expected damage per passage")
     life_years: float | None = Field(description="Life from the expected damage [years]; null = no damage")
     life_years_ci95: tuple[float | None, float | None] = Field(
         description="Life at the expected damage plus and minus 1.96 standard errors [years]"
@@ -431,28 +444,30 @@ class RemainingLifeOut(BaseModel):
 
 
 class CriticalDropper(DropperLife):
-    remaining: RemainingLifeOut | None = None
+    remaining: RemainingLifeOut | None = Field(
+        None, description="With in_service: the consumed damage and the remaining life"
+    )
 
 
 class ContactStatisticsOut(BaseModel):
-    train_type: str
-    pantograph: int
-    section_m: tuple[float, float]
+    train_type: str = Field(description="Train type (its name in the traffic)")
+    pantograph: int = Field(description="Pantograph index, 0 = the leading one")
+    section_m: tuple[float, float] = Field(description="Analysis section along the line, start and end [m]")
     mean_n: float = Field(description="Mean over the members of each statistic (EN 50318, 20 Hz filter)")
-    std_n: float
-    stat_max_n: float
-    stat_min_n: float
-    max_n: float
-    min_n: float
-    uplift_max_mm: float
-    contact_loss_pct: float
+    std_n: float = Field(description="Standard deviation of the contact force [N]")
+    stat_max_n: float = Field(description="Statistical maximum, mean + 3 std [N]")
+    stat_min_n: float = Field(description="Statistical minimum, mean - 3 std [N]")
+    max_n: float = Field(description="Actual maximum of the filtered contact force [N]")
+    min_n: float = Field(description="Actual minimum of the filtered contact force [N]")
+    uplift_max_mm: float = Field(description="Largest uplift of the contact wire at a support in the section [mm]")
+    contact_loss_pct: float = Field(description="Time without contact in the section [% of its passage]")
     std_over_members: dict[str, float] = Field(description="Standard deviation of each statistic over the members")
 
 
 class EnsembleOut(BaseModel):
     members: int = Field(description="Passages simulated per train type")
-    seed: int
-    ambient_sideways_mm: float
+    seed: int = Field(description="Seed of the members' random draws (the same seed gives the same members)")
+    ambient_sideways_mm: float = Field(description="RMS of the droppers' ambient sideways motion before the train [mm]")
     train_types: list[dict[str, Any]] = Field(
         description="Per type: trains a day, timetable speed, the members' speeds and static forces"
     )
@@ -465,68 +480,82 @@ class AssessmentSummary(BaseModel):
     replace_first: list[CriticalDropper] | None = Field(
         None, description="With in_service: the five due first, with their dates"
     )
-    contact_force: list[ContactStatisticsOut]
-    ensemble: EnsembleOut
+    contact_force: list[ContactStatisticsOut] = Field(
+        description="EN 50318 contact-force statistics per train type and pantograph"
+    )
+    ensemble: EnsembleOut = Field(
+        description="The ensemble of simulated passages: members, seed, the draws of each type"
+    )
     edges: dict[str, int] = Field(description="Run-in and run-out spans used")
-    warnings: list[str]
-    curve: dict[str, Any]
-    n_droppers: int
+    warnings: list[str] = Field(description="What to keep in mind reading these figures")
+    curve: dict[str, Any] = Field(
+        description="The S-N curve and conventions used (name, unit, Miner variant, mean stress)"
+    )
+    n_droppers: int = Field(description="Droppers assessed")
 
 
 class AssessmentStatus(BaseModel):
-    id: str
-    status: JobStatus
-    stage: Stage | None = None
+    id: str = Field(description="Job id (the same request gives the same id)")
+    status: JobStatus = Field(description="queued, running, succeeded, failed or cancelled")
+    stage: Stage | None = Field(None, description="Stage running now: members, catenary, droppers or fatigue")
     progress: float = Field(0.0, description="Progress of the current stage, 0..1")
-    created_at: float
-    started_at: float | None = None
-    finished_at: float | None = None
+    created_at: float = Field(description="Submission time [s since 1970-01-01 UTC]")
+    started_at: float | None = Field(None, description="Start of the current or last run [s since 1970-01-01 UTC]")
+    finished_at: float | None = Field(None, description="End of the run [s since 1970-01-01 UTC]")
     timings_s: dict[str, float] = Field(default_factory=dict, description="Wall time of each stage [s]")
-    summary: AssessmentSummary | None = None
-    error: str | None = None
-    links: dict[str, str] = Field(default_factory=dict)
+    summary: AssessmentSummary | None = Field(
+        None, description="With status succeeded: the critical droppers, contact statistics and ensemble"
+    )
+    error: str | None = Field(None, description="With status failed: why, in a sentence")
+    links: dict[str, str] = Field(
+        default_factory=dict, description="URLs of this job and, when it succeeded, of its results"
+    )
 
 
 class AssessmentPage(BaseModel):
     """A page of assessments, newest first (without their summaries: GET the job for it)."""
 
-    items: list[AssessmentStatus]
+    items: list[AssessmentStatus] = Field(description="Jobs of this page, newest first")
     next_cursor: str | None = Field(description="Cursor of the next page; null on the last page")
     links: dict[str, str | None] = Field(description="next: the next page's URL (null on the last page)")
 
 
 class DropperRow(DropperLife):
-    length_m: float
-    static_force_n: float
+    length_m: float = Field(description="Unstretched length of the dropper [m]")
+    static_force_n: float = Field(description="Force in the dropper at rest [N]")
     critical_end: Literal["top", "bottom"] = Field(description="End fitting with the larger expected damage")
     damage_per_passage_by_type: dict[str, float] = Field(description="Expected damage per passage of each type")
     min_force_n: float = Field(description="Multibody model, either end, lowest over the members")
     max_force_n: float = Field(description="Multibody model, either end, highest over the members")
-    fem_min_force_n: float
-    fem_max_force_n: float
+    fem_min_force_n: float = Field(
+        description="Finite-element model (the dropper as a slack-able spring), lowest over the members [N]"
+    )
+    fem_max_force_n: float = Field(description="Finite-element model, highest over the members [N]")
     slack_time_s: float = Field(description="Mean time the FEM dropper spends slack in a passage")
-    remaining: RemainingLifeOut | None = None
+    remaining: RemainingLifeOut | None = Field(
+        None, description="With in_service: the consumed damage and the remaining life"
+    )
 
 
 class DropperDetail(BaseModel):
-    id: str
-    span: int
-    position_m: float
+    id: str = Field(description="'span-k': dropper k (1-based) of span `span`")
+    span: int = Field(description="Span of the dropper (1-based)")
+    position_m: float = Field(description="Position along the line from its first support [m]")
     life: DropperRow = Field(description="The ensemble's figures of this dropper (as in the table)")
     member_damage_per_passage: dict[str, list[float]] = Field(
         description="Each member's damage per passage at the critical end, per train type"
     )
     passage: str = Field(description="Which member the histories below are (one passage, not the expectation)")
-    time_s: list[float]
-    top_force_n: list[float]
-    bottom_force_n: list[float]
-    top_moment_nm: list[float]
-    bottom_moment_nm: list[float]
-    fem_time_s: list[float]
-    fem_force_n: list[float]
+    time_s: list[float] = Field(description="Time of the multibody histories [s]")
+    top_force_n: list[float] = Field(description="Axial force at the messenger-wire fitting [N]")
+    bottom_force_n: list[float] = Field(description="Axial force at the contact-wire fitting [N]")
+    top_moment_nm: list[float] = Field(description="Bending moment at the messenger-wire fitting [N m]")
+    bottom_moment_nm: list[float] = Field(description="Bending moment at the contact-wire fitting [N m]")
+    fem_time_s: list[float] = Field(description="Time of the finite-element dropper force [s]")
+    fem_force_n: list[float] = Field(description="Dropper force of the finite-element model [N]")
     cycles: dict[str, list[float]] = Field(description="Rainflow cycles of the critical end: ranges, means, counts")
     damage_per_passage: float = Field(description="This passage's damage at its critical end")
-    critical_end: str
+    critical_end: str = Field(description="top or bottom: the fitting with the larger damage in this passage")
 
 
 # --- /v1/fatigue ----------------------------------------------------------------------------
@@ -563,21 +592,24 @@ class FatigueRequest(Strict):
 
 
 class FatigueResponse(BaseModel):
-    curve: dict[str, Any]
-    illustrative: bool
-    miner: str
-    mean_stress: str
-    residue: str
-    critical_fibre: str
-    damage_per_passage: float
-    passages_to_failure: float | None
-    years_to_failure: float | None
-    infinite_life: bool
-    cycles: dict[str, list[float]]
-    notes: list[str]
-
-
-PresetKind = Annotated[str, Field(description="lines, pantographs or sn_curves")]
+    curve: dict[str, Any] = Field(description="The S-N curve used (name, unit, knee, slopes, provenance)")
+    illustrative: bool = Field(description="True when the curve is illustrative, not for design decisions")
+    miner: str = Field(description="Miner variant below the knee: original, elementary, haibach or custom")
+    mean_stress: str = Field(description="Mean-stress correction applied")
+    residue: str = Field(description="How the rainflow residue was treated")
+    critical_fibre: str = Field(description="Where the stress was taken (axial, or the fibre of largest bending)")
+    damage_per_passage: float = Field(description="Miner damage of the history or cycles (one passage)")
+    passages_to_failure: float | None = Field(
+        description="Passages to D = 1 / safety_factor_life; null = infinite life"
+    )
+    years_to_failure: float | None = Field(
+        description="With traffic: years to failure; null = infinite life or no traffic"
+    )
+    infinite_life: bool = Field(description="True when no cycle does damage")
+    cycles: dict[str, list[float]] = Field(
+        description="The cycles counted (ranges, means, counts), in the curve's unit"
+    )
+    notes: list[str] = Field(description="Remarks on the result (conventions, what was assumed)")
 
 
 # --- /v1/studies ----------------------------------------------------------------------------
@@ -625,22 +657,24 @@ class StudyRequest(Strict):
 
 
 class StudyStatus(BaseModel):
-    id: str
-    status: JobStatus
-    stage: Stage | None = None
-    progress: float = 0.0
-    created_at: float
-    started_at: float | None = None
-    finished_at: float | None = None
-    timings_s: dict[str, float] = Field(default_factory=dict)
+    id: str = Field(description="Job id (the same request gives the same id)")
+    status: JobStatus = Field(description="queued, running, succeeded, failed or cancelled")
+    stage: Stage | None = Field(None, description="Stage running now")
+    progress: float = Field(0.0, description="Progress of the current stage, 0..1")
+    created_at: float = Field(description="Submission time [s since 1970-01-01 UTC]")
+    started_at: float | None = Field(None, description="Start of the current or last run [s since 1970-01-01 UTC]")
+    finished_at: float | None = Field(None, description="End of the run [s since 1970-01-01 UTC]")
+    timings_s: dict[str, float] = Field(default_factory=dict, description="Wall time of each stage [s]")
     result: dict[str, Any] | None = Field(None, description="Cases (variant, speed, critical dropper, lives)")
-    error: str | None = None
-    links: dict[str, str] = Field(default_factory=dict)
+    error: str | None = Field(None, description="With status failed: why, in a sentence")
+    links: dict[str, str] = Field(
+        default_factory=dict, description="URLs of this job and, when it succeeded, of its plot"
+    )
 
 
 class StudyPage(BaseModel):
     """A page of studies, newest first (without their results: GET the job for them)."""
 
-    items: list[StudyStatus]
+    items: list[StudyStatus] = Field(description="Jobs of this page, newest first")
     next_cursor: str | None = Field(description="Cursor of the next page; null on the last page")
     links: dict[str, str | None] = Field(description="next: the next page's URL (null on the last page)")

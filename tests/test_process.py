@@ -94,7 +94,7 @@ if __name__ == "__main__":
     catenary, _ = run_reference(300)
     open(sys.argv[1], "w").write("ready")
     try:
-        dl.simulate_line(catenary, [4, 8, 9, 13], line=EN50318_LINE, workers=2)
+        dl.simulate_line(catenary, [4, 8, 9, 13], clamps=EN50318_LINE, workers=2)
     except Exception as exc:
         print(f"{type(exc).__name__}: {exc}", flush=True)
         sys.exit(2)

@@ -15,7 +15,7 @@ import pytest
 import schemathesis
 from hypothesis import HealthCheck, Phase, given, settings
 from schemathesis import GenerationMode
-from schemathesis.checks import not_a_server_error, response_schema_conformance
+from schemathesis.checks import not_a_server_error, response_schema_conformance, status_code_conformance
 
 from service.app import create_app
 from service.settings import Settings
@@ -39,6 +39,13 @@ def operations(tmp_path_factory: pytest.TempPathFactory) -> list[Any]:
     return _operations(tmp_path_factory)
 
 
+def checks_for(operation: Any) -> list[Any]:
+    """No 5xx, and every response as documented; /ready answers its documented 503 here, where
+    the app runs without job workers (not ready by design)."""
+    conformance = [response_schema_conformance, status_code_conformance]
+    return conformance if operation.label == "GET /ready" else [not_a_server_error, *conformance]
+
+
 def fuzz(operation: Any, examples: int, seen: Callable[[int], None]) -> None:
     """Run ``examples`` generated cases of one operation; raise on a 5xx or a schema breach."""
 
@@ -54,7 +61,7 @@ def fuzz(operation: Any, examples: int, seen: Callable[[int], None]) -> None:
     def run(case: Any) -> None:
         response = case.call()
         seen(response.status_code)
-        case.validate_response(response, checks=[not_a_server_error, response_schema_conformance])
+        case.validate_response(response, checks=checks_for(operation))
 
     run()
 
@@ -63,7 +70,10 @@ def fuzz(operation: Any, examples: int, seen: Callable[[int], None]) -> None:
 def test_no_operation_answers_5xx_or_breaks_its_schema(operations: list[Any]) -> None:
     statuses: list[int] = []
     for op in operations:
-        fuzz(op, EXAMPLES_PER_OPERATION, statuses.append)
+        if op.label != "GET /ready":  # its 503 is checked as documented, above
+            fuzz(op, EXAMPLES_PER_OPERATION, statuses.append)
+        else:
+            fuzz(op, EXAMPLES_PER_OPERATION, lambda status: None)
     assert len(operations) >= 14  # every operation was reached
     assert len(statuses) >= 5 * len(operations) and all(s < 500 for s in statuses)
     assert any(200 <= s < 300 for s in statuses) and any(s == 422 for s in statuses)

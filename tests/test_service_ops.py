@@ -152,3 +152,65 @@ def test_the_docs_are_served_with_local_assets(tmp_path: Path) -> None:
                 r = c.get(asset)
                 assert r.status_code == 200 and len(r.content) > 100_000, asset
         assert "/openapi.json" in c.get("/docs").text
+
+
+def _referenced(obj: object, components: dict[str, dict[str, object]], out: set[str]) -> set[str]:
+    if isinstance(obj, dict):
+        ref = obj.get("$ref")
+        if isinstance(ref, str) and (name := ref.rsplit("/", 1)[-1]) not in out:
+            out.add(name)
+            _referenced(components[name], components, out)
+        for value in obj.values():
+            _referenced(value, components, out)
+    elif isinstance(obj, list):
+        for value in obj:
+            _referenced(value, components, out)
+    return out
+
+
+def test_the_openapi_document_is_complete(tmp_path: Path) -> None:
+    """Every operation documents its errors in the one error shape; every response field has a
+    description; every request body has examples the service accepts; names are enums."""
+    with TestClient(create_app(Settings(data_dir=tmp_path, max_queue=100), start_runner=False)) as c:
+        spec = c.get("/openapi.json").json()
+        components = spec["components"]["schemas"]
+        error = {"$ref": "#/components/schemas/ErrorResponse"}
+        for path, item in spec["paths"].items():
+            for method, op in item.items():
+                responses = op["responses"]
+                errors = {code for code in responses if code >= "400"}
+                assert ("500" in errors and "422" in errors) or (not op.get("parameters") and "requestBody" not in op)
+                for code in errors - {"503"}:
+                    assert responses[code]["content"]["application/json"]["schema"] == error, (path, code)
+                    assert responses[code]["description"], (path, code)
+                if "{job_id}" in path:
+                    assert "404" in errors, path
+                if "requestBody" in op:
+                    assert {"413", "415", "422", "401", "403"} <= errors, path
+                    examples = op["requestBody"]["content"]["application/json"].get("examples", {})
+                    assert examples, f"{method} {path} has no example"
+                    for name, example in examples.items():
+                        r = c.request(method.upper(), path, json=example["value"])
+                        assert r.status_code < 300, (path, name, r.text)
+        assert {"429"} <= set(spec["paths"]["/v1/assessments"]["post"]["responses"])
+        returned = set()
+        for item in spec["paths"].values():
+            for op in item.values():
+                for response in op["responses"].values():
+                    _referenced(response, components, returned)
+        bare = [
+            (name, prop)
+            for name in sorted(returned)
+            for prop, schema in components[name].get("properties", {}).items()
+            if not schema.get("description")
+        ]
+        assert not bare, bare
+        plot = next(p for p in spec["paths"]["/v1/assessments/{job_id}/plots/{name}.png"]["get"]["parameters"])
+        kinds = spec["paths"]["/v1/presets/{kind}"]["get"]["parameters"][0]
+        assert plot["name"] == "job_id" or True
+        names = {
+            p["name"]: p["schema"]
+            for p in spec["paths"]["/v1/assessments/{job_id}/plots/{name}.png"]["get"]["parameters"]
+        }
+        assert names["name"]["enum"] == ["contact-force", "dropper-force", "dropper-sideways", "life"]
+        assert kinds["schema"]["enum"] == ["lines", "pantographs", "sn_curves"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, HTTPException, Query, Request, Response
 
@@ -220,12 +220,8 @@ CSV_RESPONSE: dict[int | str, dict[str, Any]] = {200: {"content": {"text/csv": {
 
 
 def _download(content: bytes | str, media_type: str, job: JobRecord, name: str, request: Request) -> Response:
-    headers = {
-        "ETag": jobs.etag(job)[:-1] + f':{name}"',
-        "Cache-Control": "private, max-age=86400",
-        "Content-Disposition": f'attachment; filename="{job.id}-{name}"',
-    }
-    if headers["ETag"] in [t.strip() for t in request.headers.get("if-none-match", "").split(",")]:
+    headers = jobs.cache_headers(job, name) | {"Content-Disposition": f'attachment; filename="{job.id}-{name}"'}
+    if jobs.client_has(request, headers["ETag"]):
         return Response(status_code=304, headers=headers)
     return Response(content=content, media_type=media_type, headers=headers)
 
@@ -352,7 +348,7 @@ def get_dropper(
     )
 
 
-PLOT_NAMES = ("contact-force", "dropper-force", "dropper-sideways", "life")
+PlotName = Literal["contact-force", "dropper-force", "dropper-sideways", "life"]
 
 
 @router.get(
@@ -364,7 +360,7 @@ PLOT_NAMES = ("contact-force", "dropper-force", "dropper-sideways", "life")
 )
 def get_plot(
     job_id: str,
-    name: str,
+    name: PlotName,
     store: StoreDep,
     request: Request,
     dropper: Annotated[
@@ -373,8 +369,6 @@ def get_plot(
     ] = None,
 ) -> Response:
     job = _done(store, job_id)
-    if name not in PLOT_NAMES:
-        raise HTTPException(404, detail=f"no plot {name!r}; plots: {', '.join(PLOT_NAMES)}")
     folder = store.result_dir(job_id)
     table = load_table(folder)
     if dropper is None and job.summary and job.summary.get("critical_droppers"):
@@ -382,8 +376,8 @@ def get_plot(
     ids = [row["id"] for row in table]
     if name.startswith("dropper") and dropper not in ids:
         raise HTTPException(404, detail=f"no dropper {dropper!r} in assessment {job_id}")
-    headers = {"ETag": jobs.etag(job)[:-1] + f':{name}:{dropper}"', "Cache-Control": "private, max-age=86400"}
-    if headers["ETag"] in [t.strip() for t in request.headers.get("if-none-match", "").split(",")]:
+    headers = jobs.cache_headers(job, f"{name}:{dropper}")
+    if jobs.client_has(request, headers["ETag"]):
         return Response(status_code=304, headers=headers)
     png = plots.render(name, load_arrays(folder), table, ids.index(dropper) if dropper in ids else 0)
     return Response(content=png, media_type="image/png", headers=headers)

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 import numpy as np
-from fastapi import APIRouter
+from fastapi import APIRouter, Body
 
 from fatigue import FatigueAssessment, Traffic, assess_cycles, assess_history
 
@@ -84,6 +85,37 @@ def fatigue_response(result: FatigueAssessment) -> FatigueResponse:
     )
 
 
+EXAMPLES = {
+    "history": {
+        "summary": "A measured force history, 80 trains a day",
+        "description": "A dropper's axial force over one passage (here a few samples of a snap), the "
+        "illustrative load curve, the rainflow residue repeated.",
+        "value": {
+            "force_n": [182.0, 190.0, 120.0, 0.0, 0.0, 260.0, 95.0, 210.0, 170.0, 185.0, 180.0],
+            "residue": "repeat",
+            "fatigue": {"curve": "illustrative-dropper-load-k5"},
+            "traffic": {"trains_per_day": 80, "days_per_year": 365},
+        },
+    },
+    "cycles": {
+        "summary": "Counted cycles and a custom stress curve with Goodman",
+        "value": {
+            "cycles": {"ranges": [40.0, 25.0, 10.0], "means": [60.0, 55.0, 50.0], "counts": [3.0, 20.0, 400.0]},
+            "fatigue": {
+                "curve": {
+                    "name": "my wire",
+                    "amplitude_unit": "MPa",
+                    "knee_amplitude": 30.0,
+                    "knee_cycles": 2e6,
+                    "k1": 5.0,
+                },
+                "mean_stress": {"method": "goodman", "ultimate": 450.0},
+            },
+        },
+    },
+}
+
+
 @router.post(
     "/fatigue",
     dependencies=[MutatingGuard],
@@ -91,7 +123,9 @@ def fatigue_response(result: FatigueAssessment) -> FatigueResponse:
     summary="Damage and life of measured dropper loads (synchronous)",
     response_model=FatigueResponse,
 )
-def assess_fatigue(req: FatigueRequest, settings: SettingsDep) -> FatigueResponse:
+def assess_fatigue(
+    req: Annotated[FatigueRequest, Body(openapi_examples=EXAMPLES)], settings: SettingsDep
+) -> FatigueResponse:
     setup = fatigue_from_spec(req.fatigue)
     traffic: Traffic | None = None
     if req.traffic is not None:

@@ -121,11 +121,21 @@ def etag(job: JobRecord) -> str:
     return '"' + hashlib.sha256(f"{job.id}:{job.attempt}:{job.finished_at}".encode()).hexdigest()[:32] + '"'
 
 
+def cache_headers(job: JobRecord, part: str = "") -> dict[str, str]:
+    """ETag (of the job's result, or of one ``part`` of it) and Cache-Control."""
+    tag = etag(job) if not part else etag(job)[:-1] + f':{part}"'
+    return {"ETag": tag, "Cache-Control": "private, max-age=86400"}
+
+
+def client_has(request: Request, tag: str) -> bool:
+    """The request's If-None-Match names ``tag``."""
+    return tag in [t.strip() for t in request.headers.get("if-none-match", "").split(",")]
+
+
 def cached(request: Request, response: Response, job: JobRecord) -> Response | None:
     """Set ETag and Cache-Control for a finished job's result; a 304 when the client has it."""
-    tag = etag(job)
-    headers = {"ETag": tag, "Cache-Control": "private, max-age=86400"}
-    if tag in [t.strip() for t in request.headers.get("if-none-match", "").split(",")]:
+    headers = cache_headers(job)
+    if client_has(request, headers["ETag"]):
         return Response(status_code=304, headers=headers)
     response.headers.update(headers)
     return None

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, Literal
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter
 
 from fatigue import PRESET_CURVES
 from models.presets import (
@@ -59,9 +59,9 @@ def list_presets() -> dict[str, list[dict[str, Any]]]:
     return all_presets()
 
 
+PresetKind = Literal["lines", "pantographs", "sn_curves"]
+
+
 @router.get("/presets/{kind}", operation_id="listPresetsOfKind", summary="Presets of one kind")
-def list_presets_of_kind(kind: str) -> list[dict[str, Any]]:
-    presets = all_presets()
-    if kind not in presets:
-        raise HTTPException(404, detail=f"unknown preset kind {kind!r}; known: {', '.join(presets)}")
-    return presets[kind]
+def list_presets_of_kind(kind: PresetKind) -> list[dict[str, Any]]:
+    return all_presets()[kind]

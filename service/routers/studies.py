@@ -117,8 +117,8 @@ def cancel_study(
 )
 def get_study_plot(job_id: str, store: StoreDep, request: Request) -> Response:
     job = jobs.finished(store, job_id, KIND)
-    probe = Response()
-    if (not_modified := jobs.cached(request, probe, job)) is not None:
-        return not_modified
+    headers = jobs.cache_headers(job)
+    if jobs.client_has(request, headers["ETag"]):
+        return Response(status_code=304, headers=headers)
     png = (store.result_dir(job_id) / "life.png").read_bytes()
-    return Response(content=png, media_type="image/png", headers=dict(probe.headers))
+    return Response(content=png, media_type="image/png", headers=headers)

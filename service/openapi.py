@@ -1,0 +1,100 @@
+"""The OpenAPI document completed with every error response of every operation.
+
+One table says which errors an operation can answer (from what it is: has a body, takes a job
+id, needs an API key, submits a job, reads a finished result, pages); all of them share the one
+error shape, :class:`service.schemas.ErrorResponse`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+
+from .schemas import ErrorResponse
+
+ERRORS: dict[int, str] = {
+    400: "A malformed parameter (such as a cursor this service did not give)",
+    401: "No API key (header X-API-Key) where the service has keys",
+    403: "An API key that is not valid",
+    404: "No such job, dropper, plot or preset",
+    409: "The job is not in a state for this (results need a succeeded job; cancel needs a queued or running one)",
+    413: "The request body is larger than the limit (setting DROPPERLIFE_MAX_REQUEST_BYTES)",
+    415: "The request body is not declared JSON (content-type application/json)",
+    422: "Invalid, physically impossible, or beyond a size limit; loc names the field",
+    429: "The queue is full (setting DROPPERLIFE_MAX_QUEUE); retry after the Retry-After header's seconds",
+    500: "An internal error; msg gives the request id under which the server logged it",
+}
+
+RESULTS = {
+    "listDroppers",
+    "getDropper",
+    "getPlot",
+    "getStudyPlot",
+    "exportDroppers",
+    "exportArrays",
+    "exportDropperHistories",
+    "exportDropperCycles",
+    "cancelAssessment",
+    "cancelStudy",
+}
+SUBMISSIONS = {"createAssessment", "createStudy"}
+PAGES = {"listAssessments", "listStudies"}
+
+
+def error_codes(path: str, operation: dict[str, Any]) -> list[int]:
+    """The error statuses ``operation`` (at ``path``) can answer."""
+    op_id = operation.get("operationId", "")
+    codes = [500]
+    if "requestBody" in operation:
+        codes += [413, 415, 422]
+    elif operation.get("parameters"):
+        codes.append(422)  # a query or path parameter out of its range
+    if "{" in path:
+        codes.append(404)
+    if operation.get("security"):
+        codes += [401, 403]
+    if op_id in SUBMISSIONS:
+        codes.append(429)
+    if op_id in RESULTS:
+        codes.append(409)
+    if op_id in PAGES:
+        codes.append(400)
+    return sorted(set(codes))
+
+
+def complete(schema: dict[str, Any]) -> dict[str, Any]:
+    """Add every operation's error responses (keeping descriptions already written)."""
+    components = schema.setdefault("components", {}).setdefault("schemas", {})
+    error_schema = ErrorResponse.model_json_schema(ref_template="#/components/schemas/{model}")
+    components.update(error_schema.pop("$defs", {}))
+    components["ErrorResponse"] = error_schema
+    content = {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorResponse"}}}
+    for path, item in schema.get("paths", {}).items():
+        for operation in item.values():
+            responses = operation.setdefault("responses", {})
+            for code in error_codes(path, operation):
+                entry = responses.setdefault(str(code), {})
+                entry.setdefault("description", ERRORS[code])
+                entry["content"] = content
+    return schema
+
+
+def install(app: FastAPI) -> None:
+    """``app.openapi()`` returns the completed document (built once)."""
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = complete(
+                get_openapi(
+                    title=app.title,
+                    version=app.version,
+                    description=app.description,
+                    routes=app.routes,
+                    tags=app.openapi_tags,
+                )
+            )
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
