@@ -237,7 +237,8 @@ def test_presets_list_lines_pantographs_and_curves_with_provenance(client: TestC
     assert {p["name"] for p in presets["pantographs"]} == {"en50318-2002", "illustrative-3-mass"}
     assert all(c["illustrative"] for c in presets["sn_curves"])
     assert client.get("/v1/presets/sn_curves").json() == presets["sn_curves"]
-    assert client.get("/v1/presets/bogus").status_code == 404
+    r = client.get("/v1/presets/bogus")  # the kind is an enum of the schema: 422 naming the kinds
+    assert r.status_code == 422 and "sn_curves" in r.json()["detail"][0]["msg"]
 
 
 def test_fatigue_of_a_measured_history_matches_the_library(client: TestClient) -> None:
