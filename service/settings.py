@@ -45,8 +45,14 @@ class Settings(BaseSettings):
     max_request_bytes: int = Field(16 * 1024 * 1024, ge=1024, description="Largest request body")
     job_timeout_s: float = Field(3600.0, gt=0, description="A job running longer fails")
     api_keys: Annotated[list[str], NoDecode] = Field(
-        default_factory=list, description="When set, mutating calls need one (comma-separated or a JSON list)"
+        default_factory=list,
+        description="When set, mutating calls need one: name=secret entries (or bare secrets, named key-1, ...), "
+        "comma-separated or a JSON list; a job can be cancelled or purged only with the key that submitted it",
     )
+    admin_keys: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="Keys (same form) that may also cancel and purge every job"
+    )
+    protect_reads: bool = Field(False, description="Reads need a key too (with API keys set)")
     dask_scheduler: str | None = Field(None, description="Dask scheduler address for assessments and studies")
     dask_timeout_s: float = Field(
         10.0,
@@ -64,7 +70,7 @@ class Settings(BaseSettings):
     max_history_samples: int = Field(5_000_000, ge=1, description="Longest load history for /v1/fatigue")
     log_level: Literal["debug", "info", "warning", "error"] = Field("info", description="Least level logged")
 
-    @field_validator("api_keys", mode="before")
+    @field_validator("api_keys", "admin_keys", mode="before")
     @classmethod
     def _split_keys(cls, value: Any) -> Any:
         if isinstance(value, str):

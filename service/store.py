@@ -34,7 +34,8 @@ CREATE TABLE IF NOT EXISTS jobs (
     error TEXT,
     timings_json TEXT NOT NULL DEFAULT '{}',
     summary_json TEXT,
-    worker_pid INTEGER
+    worker_pid INTEGER,
+    owner TEXT
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status, created_at);
 CREATE INDEX IF NOT EXISTS jobs_kind ON jobs (kind, created_at, id);
@@ -59,6 +60,8 @@ class JobRecord:
     error: str | None
     timings: dict[str, float]
     summary: dict[str, Any] | None
+    owner: str | None = None
+    """Name of the API key that submitted the job (None without keys)."""
 
     @classmethod
     def from_row(cls, row: sqlite3.Row) -> JobRecord:
@@ -77,6 +80,7 @@ class JobRecord:
             error=row["error"],
             timings=json.loads(row["timings_json"]),
             summary=json.loads(row["summary_json"]) if row["summary_json"] else None,
+            owner=row["owner"],
         )
 
 
@@ -98,6 +102,9 @@ class JobStore:
         with self._connect() as con:
             con.execute("PRAGMA journal_mode=WAL")
             con.executescript(SCHEMA)
+            columns = {r[1] for r in con.execute("PRAGMA table_info(jobs)")}
+            if "owner" not in columns:  # a database made before jobs had owners
+                con.execute("ALTER TABLE jobs ADD COLUMN owner TEXT")
 
     @contextmanager
     def _connect(self) -> Iterator[sqlite3.Connection]:
@@ -114,13 +121,21 @@ class JobStore:
     # --- submission ---------------------------------------------------------------------------
 
     def submit(
-        self, job_id: str, kind: str, request_json: str, request_hash: str, max_queued: int | None = None
+        self,
+        job_id: str,
+        kind: str,
+        request_json: str,
+        request_hash: str,
+        max_queued: int | None = None,
+        owner: str | None = None,
     ) -> tuple[JobRecord, bool]:
         """Queue a job, or return the existing one for the same request (True if newly queued).
 
         A failed or cancelled job submitted again is queued again under the same id. With
         ``max_queued``, a job that would be queued beyond that many raises :class:`QueueFull`;
         the count and the insert are one transaction, so concurrent submissions cannot pass it.
+        ``owner``: the submitting key's name, kept by a new job (a job queued again gets the new
+        submitter; the same request while it is queued or done stays the first submitter's).
         """
         now = time.time()
         with self._connect() as con:
@@ -133,17 +148,17 @@ class JobStore:
                     raise QueueFull(int(queued))
             if row is None:
                 con.execute(
-                    "INSERT INTO jobs (id, kind, request_hash, request_json, status, created_at) "
-                    "VALUES (?, ?, ?, ?, 'queued', ?)",
-                    (job_id, kind, request_hash, request_json, now),
+                    "INSERT INTO jobs (id, kind, request_hash, request_json, status, created_at, owner) "
+                    "VALUES (?, ?, ?, ?, 'queued', ?, ?)",
+                    (job_id, kind, request_hash, request_json, now, owner),
                 )
                 created = True
             elif row["status"] in ("failed", "cancelled"):
                 con.execute(
                     "UPDATE jobs SET status='queued', stage=NULL, progress=0, started_at=NULL, "
-                    "finished_at=NULL, error=NULL, timings_json='{}', summary_json=NULL, created_at=? "
+                    "finished_at=NULL, error=NULL, timings_json='{}', summary_json=NULL, created_at=?, owner=? "
                     "WHERE id=?",
-                    (now, row["id"]),
+                    (now, owner, row["id"]),
                 )
                 created = True
             else:

@@ -117,3 +117,25 @@ def test_finished_results_carry_an_etag_and_answer_304(client: TestClient) -> No
     submit(client, 250)
     finish(store, job)
     assert client.get(f"/v1/assessments/{job}").headers["etag"] != old
+
+
+def test_a_database_from_before_owners_is_upgraded(tmp_path: Path) -> None:
+    import sqlite3
+
+    from service import store as store_module
+
+    old = store_module.SCHEMA.replace(",\n    owner TEXT", "")
+    assert "owner" not in old
+    con = sqlite3.connect(tmp_path / "jobs.sqlite3")
+    con.executescript(old)
+    con.execute(
+        "INSERT INTO jobs (id, kind, request_hash, request_json, status, created_at) "
+        "VALUES ('a1', 'assessment', 'h', '{}', 'queued', 1.0)"
+    )
+    con.commit()
+    con.close()
+    store = JobStore(tmp_path)
+    job = store.get("a1")
+    assert job is not None and job.owner is None and job.status == "queued"
+    new, _ = store.submit("a2", "assessment", "{}", "h2", owner="alice")
+    assert new.owner == "alice"

@@ -30,7 +30,8 @@ def test_no_key_is_401_a_wrong_key_403_a_right_key_passes(client: TestClient) ->
     job = r.json()["id"]
     assert client.delete(f"/v1/assessments/{job}").status_code == 401
     assert client.delete(f"/v1/assessments/{job}", headers={"X-API-Key": "bad"}).status_code == 403
-    assert client.delete(f"/v1/assessments/{job}", headers={"X-API-Key": "k-one"}).status_code == 200
+    assert client.delete(f"/v1/assessments/{job}", headers={"X-API-Key": "k-one"}).status_code == 403  # not its key
+    assert client.delete(f"/v1/assessments/{job}", headers={"X-API-Key": "k-two"}).status_code == 200
     assert client.post("/v1/fatigue", json={"force_n": [1.0, 2.0, 1.0]}).status_code == 401
     assert client.post("/v1/studies", json={"speeds_kmh": [200], "traffic": {"trains_per_day": 1}}).status_code == 401
 
@@ -78,3 +79,43 @@ def test_secrets_never_reach_the_logs(client: TestClient, caplog: pytest.LogCapt
     text = caplog.text
     assert '"event":"request"' in text
     assert "k-one" not in text and "wrong-secret" not in text
+
+
+def test_only_the_submitting_key_or_an_admin_may_cancel_or_purge(tmp_path: Path) -> None:
+    settings = Settings(
+        data_dir=tmp_path, api_keys=["alice=a-secret", "bob=b-secret"], admin_keys=["ops=o-secret"], max_queue=10
+    )
+    with TestClient(create_app(settings, start_runner=False)) as c:
+        alice, bob, ops = ({"X-API-Key": k} for k in ("a-secret", "b-secret", "o-secret"))
+        mine = c.post("/v1/assessments", json=BODY, headers=alice).json()["id"]
+        store = c.app.state.store  # type: ignore[attr-defined]
+        assert store.get(mine).owner == "alice"  # the key's name is kept, never the key
+        assert "a-secret" not in store.get(mine).request_json
+        r = c.delete(f"/v1/assessments/{mine}", headers=bob)
+        assert r.status_code == 403 and "another API key" in r.json()["detail"][0]["msg"]
+        assert c.delete(f"/v1/assessments/{mine}", headers=alice).json()["status"] == "cancelled"
+        assert c.delete(f"/v1/assessments/{mine}?purge=true", headers=bob).status_code == 403
+        assert c.delete(f"/v1/assessments/{mine}?purge=true", headers=ops).status_code == 204  # an admin may
+        study = {"speeds_kmh": [200], "traffic": {"trains_per_day": 1}}
+        theirs = c.post("/v1/studies", json=study, headers=bob).json()["id"]
+        assert c.delete(f"/v1/studies/{theirs}", headers=alice).status_code == 403
+        assert c.delete(f"/v1/studies/{theirs}", headers=ops).status_code == 200
+        assert c.post("/v1/assessments", json=BODY, headers=ops).status_code == 202  # admins submit too
+        assert c.get(f"/v1/studies/{theirs}").status_code == 200  # reads stay open
+
+
+def test_reads_can_be_closed(tmp_path: Path) -> None:
+    settings = Settings(data_dir=tmp_path, api_keys=["alice=a-secret"], protect_reads=True)
+    with TestClient(create_app(settings, start_runner=False)) as c:
+        job = c.post("/v1/assessments", json=BODY, headers={"X-API-Key": "a-secret"}).json()["id"]
+        for path in (f"/v1/assessments/{job}", "/v1/assessments", "/v1/studies", "/v1/presets"):
+            assert c.get(path).status_code == 401, path
+            assert c.get(path, headers={"X-API-Key": "wrong"}).status_code == 403, path
+            assert c.get(path, headers={"X-API-Key": "a-secret"}).status_code == 200, path
+        assert c.get("/health").status_code == 200 and c.get("/docs").status_code == 200  # probes and docs open
+
+
+def test_key_entries_are_named() -> None:
+    from service.security import named_keys
+
+    assert named_keys(["alice=s1", "s2", " bob = s3 "]) == [("alice", "s1"), ("key-2", "s2"), ("bob", "s3")]

@@ -23,13 +23,13 @@ from ..schemas import (
     DropperRow,
     JobStatus,
 )
-from ..security import MutatingGuard
+from ..security import CallerDep, ReadGuard
 from ..settings import Settings
 from ..store import JobRecord, JobStore
 from . import jobs
 
 FINISHED = ("succeeded", "failed", "cancelled")
-router = APIRouter(prefix="/v1/assessments", tags=["assessments"], route_class=JsonRoute)
+router = APIRouter(prefix="/v1/assessments", tags=["assessments"], route_class=JsonRoute, dependencies=[ReadGuard])
 KIND = "assessment"
 
 EXAMPLES = {
@@ -117,7 +117,6 @@ def status_of(job: JobRecord) -> AssessmentStatus:
 @router.post(
     "",
     status_code=202,
-    dependencies=[MutatingGuard],
     operation_id="createAssessment",
     summary="Submit an assessment (answers 202 with the job; the same request again gives the same job)",
     response_model=AssessmentStatus,
@@ -132,11 +131,12 @@ def create_assessment(
     store: StoreDep,
     runner: RunnerDep,
     settings: SettingsDep,
+    caller: CallerDep,
 ) -> AssessmentStatus:
     assessment = assessment_from_request(req)
     check_limits(assessment, settings, one_train=req.train is not None)
     check_statics(assessment.line, assessment.settings.element_length_m)  # statics: physically possible?
-    return status_of(jobs.submit(store, runner, settings, response, req, KIND, router.prefix))
+    return status_of(jobs.submit(store, runner, settings, response, req, KIND, router.prefix, caller.name))
 
 
 StatusFilter = Annotated[JobStatus | None, Query(description="Only jobs in this state")]
@@ -185,7 +185,6 @@ def get_assessment(job_id: str, store: StoreDep, request: Request, response: Res
 
 @router.delete(
     "/{job_id}",
-    dependencies=[MutatingGuard],
     operation_id="cancelAssessment",
     summary="Cancel a queued or running assessment; with purge=true remove a finished one and its files",
     response_model=AssessmentStatus | None,
@@ -194,12 +193,13 @@ def get_assessment(job_id: str, store: StoreDep, request: Request, response: Res
 def cancel_assessment(
     job_id: str,
     store: StoreDep,
+    caller: CallerDep,
     purge: Annotated[bool, Query(description="Remove the finished job and its result files")] = False,
 ) -> Any:
     if purge:
-        jobs.purge(store, job_id, KIND)
+        jobs.purge(store, job_id, KIND, caller)
         return Response(status_code=204)
-    return status_of(jobs.cancel(store, job_id, KIND))
+    return status_of(jobs.cancel(store, job_id, KIND, caller))
 
 
 @router.get(

@@ -14,8 +14,11 @@ from fastapi import HTTPException, Request, Response
 from pydantic import BaseModel
 
 from ..runner import JobRunner
+from ..security import Caller, may_change
 from ..settings import Settings
 from ..store import JobRecord, JobStore, QueueFull
+
+ANYONE = Caller(None)
 
 
 def status_fields(job: JobRecord) -> dict[str, Any]:
@@ -47,11 +50,12 @@ def submit(
     req: BaseModel,
     kind: str,
     base_path: str,
+    owner: str | None = None,
 ) -> JobRecord:
     """Queue the request (or return its existing job); 429 with Retry-After when the queue is full."""
     text, digest = canonical(req, kind)
     try:
-        job, _ = store.submit(f"{kind[0]}{digest[:23]}", kind, text, digest, max_queued=settings.max_queue)
+        job, _ = store.submit(f"{kind[0]}{digest[:23]}", kind, text, digest, max_queued=settings.max_queue, owner=owner)
     except QueueFull:
         raise HTTPException(
             429,
@@ -109,9 +113,16 @@ def next_link(base_path: str, status: str | None, limit: int, cursor: str | None
     return f"{base_path}?{urlencode(query)}"
 
 
-def purge(store: JobStore, job_id: str, kind: str) -> None:
+def authorize(job: JobRecord, caller: Caller, kind: str) -> None:
+    """403 unless the caller may cancel or purge the job (its own key, or an admin key)."""
+    if not may_change(caller, job.owner):
+        raise HTTPException(403, detail=f"{kind} {job.id} was submitted with another API key (or use an admin key)")
+
+
+def purge(store: JobStore, job_id: str, kind: str, caller: Caller = ANYONE) -> None:
     """Remove a finished job and its files (409 while it is queued or running)."""
     job = find(store, job_id, kind)
+    authorize(job, caller, kind)
     if not store.purge(job_id):
         raise HTTPException(409, detail=f"{kind} {job_id} is {job.status}; cancel it before purging it")
 
@@ -141,8 +152,9 @@ def cached(request: Request, response: Response, job: JobRecord) -> Response | N
     return None
 
 
-def cancel(store: JobStore, job_id: str, kind: str) -> JobRecord:
+def cancel(store: JobStore, job_id: str, kind: str, caller: Caller = ANYONE) -> JobRecord:
     job = find(store, job_id, kind)
+    authorize(job, caller, kind)
     if job.status not in ("queued", "running"):
         raise HTTPException(
             409, detail=f"{kind} {job_id} is {job.status}; only queued or running jobs can be cancelled"

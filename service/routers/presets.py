@@ -15,8 +15,9 @@ from models.presets import (
 )
 
 from ..convert import LINE_PRESETS, PANTOGRAPH_PRESETS
+from ..security import ReadGuard
 
-router = APIRouter(prefix="/v1", tags=["presets"])
+router = APIRouter(prefix="/v1", tags=["presets"], dependencies=[ReadGuard])
 
 _LINE_PROVENANCE = {"en50318-2002": EN50318_LINE_PROVENANCE}
 _PANTOGRAPH_PROVENANCE = {

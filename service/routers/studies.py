@@ -11,13 +11,13 @@ from ..convert import SpecError, assessment_from_request, check_statics
 from ..deps import RunnerDep, SettingsDep, StoreDep
 from ..middleware import JsonRoute
 from ..schemas import EXAMPLE_STUDY, StudyPage, StudyRequest, StudyStatus
-from ..security import MutatingGuard
+from ..security import CallerDep, ReadGuard
 from ..store import JobRecord, JobStore
 from ..studies import case_requests
 from . import jobs
 from .assessments import FINISHED, Cursor, Limit, StatusFilter, check_limits
 
-router = APIRouter(prefix="/v1/studies", tags=["studies"], route_class=JsonRoute)
+router = APIRouter(prefix="/v1/studies", tags=["studies"], route_class=JsonRoute, dependencies=[ReadGuard])
 KIND = "study"
 
 
@@ -32,7 +32,6 @@ def _status(job: JobRecord) -> StudyStatus:
 @router.post(
     "",
     status_code=202,
-    dependencies=[MutatingGuard],
     operation_id="createStudy",
     summary="Submit a speed study (202 with the job; the same request again gives the same job)",
     response_model=StudyStatus,
@@ -43,6 +42,7 @@ def create_study(
     store: StoreDep,
     runner: RunnerDep,
     settings: SettingsDep,
+    caller: CallerDep,
 ) -> StudyStatus:
     names = [v.name for v in req.variants or []]
     if len(set(names)) != len(names) or "base" in names:
@@ -58,7 +58,7 @@ def create_study(
                 built.add(name)
         except SpecError as exc:
             raise SpecError((*prefix, *exc.loc), exc.msg, exc.kind) from exc
-    return _status(jobs.submit(store, runner, settings, response, req, KIND, router.prefix))
+    return _status(jobs.submit(store, runner, settings, response, req, KIND, router.prefix, caller.name))
 
 
 def _job(store: JobStore, job_id: str) -> JobRecord:
@@ -91,7 +91,6 @@ def get_study(job_id: str, store: StoreDep, request: Request, response: Response
 
 @router.delete(
     "/{job_id}",
-    dependencies=[MutatingGuard],
     operation_id="cancelStudy",
     summary="Cancel a queued or running study; with purge=true remove a finished one and its files",
     response_model=StudyStatus | None,
@@ -100,12 +99,13 @@ def get_study(job_id: str, store: StoreDep, request: Request, response: Response
 def cancel_study(
     job_id: str,
     store: StoreDep,
+    caller: CallerDep,
     purge: Annotated[bool, Query(description="Remove the finished job and its result files")] = False,
 ) -> Any:
     if purge:
-        jobs.purge(store, job_id, KIND)
+        jobs.purge(store, job_id, KIND, caller)
         return Response(status_code=204)
-    return _status(jobs.cancel(store, job_id, KIND))
+    return _status(jobs.cancel(store, job_id, KIND, caller))
 
 
 @router.get(
