@@ -8,12 +8,20 @@
 # builds on both. See docs/deploy.md.
 # Classic builder compatible (no BuildKit-only syntax), so DOCKER_BUILDKIT=0 works too.
 
+# Pin the base by digest for reproducible builds (BASE_IMAGE=python:3.12-slim@sha256:<digest>, the
+# digest `docker buildx imagetools inspect python:3.12-slim` or the registry shows); the tag is the
+# default because no digest could be checked from the machines this file is built on (no Docker Hub).
 ARG BASE_IMAGE=python:3.12-slim
+ARG VERSION=0.0.0
+ARG REVISION=unknown
 
 # ---------------------------------------------------------------------------------------------
 # python: the base image with Python, venv and the certificate authorities for pip
 # ---------------------------------------------------------------------------------------------
 FROM ${BASE_IMAGE} AS python
+# Build stages carry this label, so that their untagged images (the classic builder keeps one per
+# stage) can be removed: docker image prune -f --filter label=dropperlife.stage=build
+LABEL dropperlife.stage=build
 
 ARG DEBIAN_FRONTEND=noninteractive
 ENV PIP_NO_CACHE_DIR=1 \
@@ -43,7 +51,7 @@ RUN update-ca-certificates
 FROM python AS meta
 
 COPY pyproject.toml docker/requirements.py /tmp/meta/
-RUN python3 /tmp/meta/requirements.py /tmp/meta/pyproject.toml > /tmp/requirements.txt \
+RUN python3 /tmp/meta/requirements.py /tmp/meta/pyproject.toml --extra dask > /tmp/requirements.txt \
  && python3 /tmp/meta/requirements.py --build /tmp/meta/pyproject.toml > /tmp/build-requirements.txt
 
 # ---------------------------------------------------------------------------------------------
@@ -86,6 +94,15 @@ RUN /opt/build/bin/pip install --no-deps --no-build-isolation --target /opt/drop
 # ---------------------------------------------------------------------------------------------
 FROM ${BASE_IMAGE}
 
+ARG VERSION
+ARG REVISION
+LABEL org.opencontainers.image.title="dropperlife" \
+      org.opencontainers.image.description="Fatigue of railway catenary droppers: FE pantograph-catenary simulation, multibody droppers, rainflow and Miner, as an HTTP service" \
+      org.opencontainers.image.version="${VERSION}" \
+      org.opencontainers.image.revision="${REVISION}" \
+      org.opencontainers.image.licenses="MIT" \
+      dropperlife.stage=runtime
+
 ARG DEBIAN_FRONTEND=noninteractive
 RUN set -eux; \
     if ! command -v python3 >/dev/null; then \
@@ -96,8 +113,12 @@ RUN set -eux; \
     groupadd --system --gid 10001 dropperlife; \
     useradd --system --uid 10001 --gid dropperlife --home-dir /home/dropperlife --create-home \
         --shell /usr/sbin/nologin dropperlife; \
-    mkdir -p /data; \
-    chown dropperlife:dropperlife /data
+    mkdir -p /data /tmp/numba /tmp/matplotlib; \
+    chown dropperlife:0 /data; \
+    chmod 2775 /data; \
+    chmod 1777 /tmp/numba /tmp/matplotlib
+# /data belongs to group 0 with group write: an arbitrary UID in group 0 (OpenShift's
+# `--user 12345:0`) writes jobs and results as the built-in user does.
 
 # Dependencies first (large; unchanged by a source change), then the package (small).
 COPY --from=deps /opt/venv /opt/venv

@@ -111,7 +111,8 @@ else
     if ! docker info >/dev/null 2>&1; then
         need_root "starting dockerd"
         info "starting dockerd in the background (log: /var/log/dockerd-smoke.log)"
-        setsid nohup dockerd >/var/log/dockerd-smoke.log 2>&1 </dev/null &
+        # 9>&-: the daemon must not inherit this run's lock (it would hold it after the run ends)
+        setsid nohup dockerd >/var/log/dockerd-smoke.log 2>&1 </dev/null 9>&- &
         for _ in $(seq 60); do
             docker info >/dev/null 2>&1 && break
             sleep 1
@@ -170,8 +171,10 @@ fi
 previous=$(docker image inspect -f '{{.Id}}' "$IMAGE" 2>/dev/null || true)
 tb=$(date +%s.%N)
 # shellcheck disable=SC2086 # SMOKE_BUILD_ARGS is a list of words
-if ! DOCKER_BUILDKIT=0 docker build --build-arg "BASE_IMAGE=$BASE_IMAGE" ${SMOKE_BUILD_ARGS:-} \
-    -t "$IMAGE" "$ROOT" >"$WORK/build.log" 2>&1; then
+REVISION=$(git -C "$ROOT" rev-parse --short HEAD 2>/dev/null || echo unknown)
+VERSION=$(python3 -c 'import sys, tomllib; print(tomllib.load(open(sys.argv[1], "rb"))["project"]["version"])' "$ROOT/pyproject.toml")
+if ! DOCKER_BUILDKIT=0 docker build --build-arg "BASE_IMAGE=$BASE_IMAGE" --build-arg "VERSION=$VERSION" \
+    --build-arg "REVISION=$REVISION" ${SMOKE_BUILD_ARGS:-} -t "$IMAGE" "$ROOT" >"$WORK/build.log" 2>&1; then
     tail -40 "$WORK/build.log" >&2
     fail "docker build failed (output above)"
 fi
@@ -185,6 +188,17 @@ if [ -n "$previous" ] && [ "$previous" != "$(docker image inspect -f '{{.Id}}' "
 fi
 SIZE_MB=$(docker image inspect -f '{{.Size}}' "$IMAGE" | awk '{printf "%.0f", $1/1e6}')
 ok "built in ${BUILD_S}s ($cached steps from cache), image ${SIZE_MB} MB"
+# the classic builder keeps an untagged image per build stage: remove them (they are labelled)
+pruned=$(docker image prune -f --filter label=dropperlife.stage=build 2>/dev/null | awk '/Total reclaimed/ {print $4}')
+left=$(docker images -q --filter label=dropperlife.stage=build | wc -l)
+[ "$left" = 0 ] || fail "$left build-stage images left after the prune"
+ok "build stages removed (${pruned:-0B} reclaimed), none left"
+labels=$(docker image inspect -f '{{json .Config.Labels}}' "$IMAGE")
+python3 -c 'import json, sys; l = json.loads(sys.argv[1]); need = ["title", "description", "version", "revision", "licenses"]; missing = [k for k in need if not l.get("org.opencontainers.image." + k)]; sys.exit(f"missing OCI labels: {missing}" if missing else 0)' "$labels" ||
+    fail "the image lacks OCI labels"
+ok "OCI labels: version $VERSION, revision $REVISION"
+docker run --rm --entrypoint python "$IMAGE" -c 'import distributed' || fail "the image has no distributed (Dask)"
+ok "distributed (Dask) importable in the image"
 
 # --- 4. Run -----------------------------------------------------------------------------------
 step "Start container $NAME on 127.0.0.1:$PORT (volume $VOLUME at /data)"
@@ -271,6 +285,36 @@ else
     [ "$(head -c 8 "$WORK/body" | od -An -tx1 | tr -d ' \n')" = 89504e470d0a1a0a ] || fail "life.png is not a PNG"
     ok "life.png: PNG, $(wc -c <"$WORK/body") bytes"
 fi
+
+# --- 6b. Readiness and metrics ----------------------------------------------------------------
+step "Readiness and metrics"
+http GET /ready
+expect 200 "GET /ready"
+ok "GET /ready: $(cat "$WORK/body")"
+http GET /metrics
+expect 200 "GET /metrics"
+grep -q '^dropperlife_jobs{kind="assessment",status=' "$WORK/body" || fail "/metrics has no dropperlife_jobs"
+ok "GET /metrics: $(grep -c '^dropperlife_' "$WORK/body") dropperlife samples"
+
+# --- 6c. Arbitrary UID (OpenShift-style --user 12345:0) -----------------------------------------
+step "Arbitrary UID: --user 12345:0 on a fresh volume"
+docker volume rm -f "$VOLUME-uid" >/dev/null 2>&1 || true
+docker run -d --name "$NAME-uid" --user 12345:0 -p "127.0.0.1:$((PORT + 1)):8000" -v "$VOLUME-uid:/data" "$IMAGE" >/dev/null ||
+    fail "docker run --user 12345:0 failed"
+UID_URL=http://127.0.0.1:$((PORT + 1))
+uid_ok=
+for _ in $(seq 120); do
+    if curl -fsS "$UID_URL/health" >/dev/null 2>&1; then uid_ok=1 && break; fi
+    sleep 0.5
+done
+[ -n "$uid_ok" ] || { docker logs --tail 20 "$NAME-uid" >&2; docker rm -f "$NAME-uid" >/dev/null; fail "not up as uid 12345"; }
+code=$(curl -s -o "$WORK/uid.json" -w '%{http_code}' -H 'content-type: application/json' \
+    -d '{"train": {"speed_kmh": 250}, "traffic": {"trains_per_day": 1}, "line": {"n_spans": 3}}' "$UID_URL/v1/assessments")
+docker exec "$NAME-uid" sh -c 'ls -ln /data | head -3' | sed 's/^/    /'
+docker rm -f "$NAME-uid" >/dev/null
+docker volume rm -f "$VOLUME-uid" >/dev/null
+[ "$code" = 202 ] || fail "as uid 12345 a submission answered $code: $(cat "$WORK/uid.json")"
+ok "uid 12345 (group 0) ran the service and stored a job on its volume (202)"
 
 # --- 7. Stop ----------------------------------------------------------------------------------
 if [ "$KEEP" = 1 ]; then

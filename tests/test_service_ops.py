@@ -214,3 +214,22 @@ def test_the_openapi_document_is_complete(tmp_path: Path) -> None:
         }
         assert names["name"]["enum"] == ["contact-force", "dropper-force", "dropper-sideways", "life"]
         assert kinds["schema"]["enum"] == ["lines", "pantographs", "sn_curves"]
+
+
+@pytest.mark.parametrize(
+    ("files", "cpus"),
+    [
+        ({"cpu.max": "200000 100000\n"}, 2.0),  # cgroup v2, --cpus 2
+        ({"cpu.max": "max 100000\n"}, None),
+        ({"cpu/cpu.cfs_quota_us": "150000\n", "cpu/cpu.cfs_period_us": "100000\n"}, 1.5),  # cgroup v1
+        ({"cpu,cpuacct/cpu.cfs_quota_us": "-1\n", "cpu,cpuacct/cpu.cfs_period_us": "100000\n"}, None),
+        ({}, None),
+    ],
+)
+def test_the_cpu_quota_is_read_from_cgroup_v2_and_v1(tmp_path: Path, files: dict[str, str], cpus: float | None) -> None:
+    from service.settings import cgroup_cpu_limit
+
+    for name, text in files.items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text(text)
+    assert cgroup_cpu_limit(tmp_path) == cpus
