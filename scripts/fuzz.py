@@ -76,14 +76,17 @@ def main() -> int:
         n = sum(v for (label, _), v in counts.items() if label == op.label)
         print(f"{op.label}: {n} requests", flush=True)
     by_status: collections.Counter[int] = collections.Counter()
-    for (_, status), v in counts.items():
+    server_errors = 0
+    for (label, status), v in counts.items():
         by_status[status] += v
+        if status >= 500 and label != "GET /ready":  # /ready's 503: not ready without workers, as documented
+            server_errors += v
     summary = {
         "requests": sum(counts.values()),
         "operations": len({label for label, _ in counts}),
         "seconds": round(time.perf_counter() - t0),
         "by_status": {str(k): v for k, v in sorted(by_status.items())},
-        "server_errors": sum(v for s, v in by_status.items() if s >= 500),
+        "server_errors": server_errors,
         "failures": len(failures),
     }
     print(json.dumps(summary))
