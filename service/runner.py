@@ -9,6 +9,7 @@ At start, jobs left running by a previous server are queued again.
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import multiprocessing
@@ -199,6 +200,18 @@ class JobRunner:
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
         stop_processes(processes, grace_s=2.0)
+        if pool is not None:
+            # With its processes gone the pool's manager thread ends; waiting for it (bounded)
+            # lets it close the queues, whose semaphores the resource tracker would otherwise
+            # report as leaked at exit.
+            closer = threading.Thread(target=pool.shutdown, kwargs={"wait": True}, daemon=True)
+            closer.start()
+            closer.join(timeout=3.0)
+            # the queues' semaphores are unlinked when they are collected, not at exit
+            self._pool = pool = None
+            with self._lock:
+                self._running.clear()
+            gc.collect()
         if self._thread is not None:
             self._thread.join(timeout=5)
 

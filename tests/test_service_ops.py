@@ -233,3 +233,48 @@ def test_the_cpu_quota_is_read_from_cgroup_v2_and_v1(tmp_path: Path, files: dict
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_text(text)
     assert cgroup_cpu_limit(tmp_path) == cpus
+
+
+@pytest.mark.slow
+def test_stopping_after_a_job_leaks_no_semaphores(tmp_path: Path) -> None:
+    """The pool's queues are closed at stop (their semaphores were reported leaked at exit)."""
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    import httpx
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {**os.environ, "DROPPERLIFE_DATA_DIR": str(tmp_path), "DROPPERLIFE_PORT": str(port)}
+    env["DROPPERLIFE_WORKERS"] = env["DROPPERLIFE_MEMBER_PROCESSES"] = "2"
+    proc = subprocess.Popen([sys.executable, "-m", "service"], env=env, stderr=subprocess.PIPE)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(300):
+            try:
+                if httpx.get(f"{url}/health", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                time.sleep(0.1)
+        body = {
+            "line": {"n_spans": 1},
+            "train": {"speed_kmh": 250},
+            "traffic": {"trains_per_day": 1},
+            "options": {"ensemble": {"members": 2}},
+        }
+        job = httpx.post(f"{url}/v1/assessments", json=body).json()["id"]
+        deadline = time.monotonic() + 120
+        while httpx.get(f"{url}/v1/assessments/{job}").json()["status"] != "succeeded":
+            assert time.monotonic() < deadline
+            time.sleep(0.5)
+    finally:
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    assert time.monotonic() - t0 < 10.0
+    assert b"leaked" not in err, err[-2000:]
