@@ -244,6 +244,24 @@ http POST /v1/fatigue '{"force_n": [80, 120, 60, 140, 80]}'
 expect 200 "POST /v1/fatigue"
 ok "POST /v1/fatigue: damage per passage $(json 'j["damage_per_passage"]'), $(json 'len(j["cycles"].get("ranges", []))') cycle(s)"
 
+# --- 5b. The docs render offline in a real browser ------------------------------------------
+step "Docs offline: /docs and /redoc in headless Chromium (Debian's package), screenshots not blank"
+command -v chromium >/dev/null || apt_install chromium
+for page in docs redoc; do
+    rm -f "$WORK/$page.png"
+    timeout 90 chromium --headless --no-sandbox --disable-gpu --virtual-time-budget=10000 --window-size=1280,1000 \
+        --screenshot="$WORK/$page.png" "$URL/$page" >/dev/null 2>&1 || true
+    [ -s "$WORK/$page.png" ] || fail "no screenshot of /$page"
+    # judged inside the image (it has numpy and matplotlib): a blank page is one colour
+    verdict=$(docker run --rm -i --entrypoint python "$IMAGE" -c '
+import io, sys
+import matplotlib.image as mpimg, numpy as np
+rgb = (mpimg.imread(io.BytesIO(sys.stdin.buffer.read()), format="png")[..., :3] * 255).astype(int)
+colours = len(np.unique(rgb.reshape(-1, 3), axis=0))
+print(colours, round(float(rgb.std()), 1), "ok" if colours > 200 and rgb.std() > 10 else "blank")' <"$WORK/$page.png")
+    case $verdict in *ok) ok "/$page rendered: $(echo "$verdict" | awk '{print $1 " colours, pixel std " $2}')" ;; *) fail "/$page looks blank ($verdict)" ;; esac
+done
+
 # --- 6. One small assessment -----------------------------------------------------------------
 JOB_S=
 if [ "$SKIP_ASSESSMENT" = 1 ]; then
