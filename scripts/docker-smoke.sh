@@ -18,6 +18,7 @@
 #   SMOKE_SKIP_ASSESSMENT=1  stop after the quick endpoints
 #   SMOKE_KEEP=1        leave the container and its volume running at the end
 #   SMOKE_BUILD_ARGS    extra arguments for docker build (e.g. --no-cache)
+#   SMOKE_KEEP_STAGES=1 keep the build stages' untagged images (the classic builder's cache)
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -188,11 +189,16 @@ if [ -n "$previous" ] && [ "$previous" != "$(docker image inspect -f '{{.Id}}' "
 fi
 SIZE_MB=$(docker image inspect -f '{{.Size}}' "$IMAGE" | awk '{printf "%.0f", $1/1e6}')
 ok "built in ${BUILD_S}s ($cached steps from cache), image ${SIZE_MB} MB"
-# the classic builder keeps an untagged image per build stage: remove them (they are labelled)
-pruned=$(docker image prune -f --filter label=dropperlife.stage=build 2>/dev/null | awk '/Total reclaimed/ {print $4}')
-left=$(docker images -q --filter label=dropperlife.stage=build | wc -l)
-[ "$left" = 0 ] || fail "$left build-stage images left after the prune"
-ok "build stages removed (${pruned:-0B} reclaimed), none left"
+# the classic builder keeps an untagged image per build stage: remove them (they are labelled).
+# They are also its cache: SMOKE_KEEP_STAGES=1 keeps them, and the next build is then cached.
+if [ "${SMOKE_KEEP_STAGES:-0}" = 1 ]; then
+    ok "build stages kept as the cache (SMOKE_KEEP_STAGES=1): $(docker images -q --filter label=dropperlife.stage=build | wc -l) images"
+else
+    pruned=$(docker image prune -f --filter label=dropperlife.stage=build 2>/dev/null | awk '/Total reclaimed/ {print $4}')
+    left=$(docker images -q --filter label=dropperlife.stage=build | wc -l)
+    [ "$left" = 0 ] || fail "$left build-stage images left after the prune"
+    ok "build stages removed (${pruned:-0B} reclaimed), none left"
+fi
 labels=$(docker image inspect -f '{{json .Config.Labels}}' "$IMAGE")
 python3 -c 'import json, sys; l = json.loads(sys.argv[1]); need = ["title", "description", "version", "revision", "licenses"]; missing = [k for k in need if not l.get("org.opencontainers.image." + k)]; sys.exit(f"missing OCI labels: {missing}" if missing else 0)' "$labels" ||
     fail "the image lacks OCI labels"
