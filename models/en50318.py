@@ -1,9 +1,11 @@
 """EN 50318:2002 validation: evaluation of a run and the reference-model command.
 
 Evaluation (EN 50318:2002 as applied in the seed paper, section 4): the contact force is
-low-pass filtered with an ideal filter at 20 Hz; the statistics are taken over the analysis
+low-pass filtered with an ideal filter at 20 Hz (the default of :class:`ContactForceFilter`;
+a Butterworth low-pass or no filter are options); the statistics are taken over the analysis
 section (spans 5 and 6 of the 10-span reference line); the uplift is the largest contact-wire
-uplift at the three supports bounding that section; contact loss is the share of time in the
+uplift at the three supports bounding that section over the whole run (all pantographs; the
+uplift of each pantograph over its own passage is reported alongside); contact loss is the share of time in the
 section with zero (unfiltered) contact force.
 
 Command::
@@ -18,8 +20,10 @@ import json
 import sys
 import time
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
+import scipy.signal as sps
 
 from .dynamics import CatenaryResult, SimulationSettings, simulate
 from .fe import FloatArray
@@ -72,6 +76,91 @@ def ideal_lowpass(signal: FloatArray, dt_s: float, cutoff_hz: float = FILTER_CUT
     return np.fft.irfft(spectrum, signal.size)
 
 
+FilterKind = Literal["ideal", "butterworth", "none"]
+FilterPhase = Literal["zero", "causal"]
+MAX_BUTTERWORTH_ORDER = 10
+
+
+@dataclass(frozen=True)
+class ContactForceFilter:
+    """The low-pass filter applied to the contact force before its statistics are taken.
+
+    The filter acts on the whole contact history of the pantograph (its mean removed and added
+    back, so the mean is kept exactly); the statistics are then taken over the section.
+    """
+
+    kind: FilterKind = "ideal"
+    """``"ideal"`` (default): brick-wall band limit, every Fourier component above the cut-off
+    zeroed (EN 50318:2002 as applied in the seed paper, section 4; the results in the 2002
+    reference ranges were obtained so). ``"butterworth"``: a Butterworth low-pass of
+    :attr:`order` at :attr:`cutoff_hz` (scipy.signal.butter, second-order sections), run as
+    :attr:`phase` says; published results after the 2002 edition mostly state a Butterworth
+    low-pass. The reference data here does not say which order or phase EN 50318:2018 implies;
+    it reports that a 4th-order zero-phase Butterworth at 20 Hz gives sigma about 1 N lower than
+    the ideal filter on the 2002 reference model. ``"none"``: the raw contact force."""
+    cutoff_hz: float = FILTER_CUTOFF_HZ
+    """Cut-off frequency [Hz]: the band edge of the ideal filter, the -3 dB frequency of one
+    Butterworth pass (so -6 dB for the zero-phase forward-backward pair). Ignored for "none"."""
+    order: int = 4
+    """Butterworth order (1..10) of one pass; the zero-phase pair's magnitude is that of a
+    single pass squared (twice the roll-off, 2 x order x 20 dB/decade)."""
+    phase: FilterPhase = "zero"
+    """Butterworth only: ``"zero"`` runs the filter forward and backward (scipy.signal.sosfiltfilt,
+    its default odd-extension padding): no phase shift, so the peaks stay where the wire has
+    them; ``"causal"`` runs it forward once (scipy.signal.sosfilt, started in steady state at
+    the first sample), as a measuring system's analogue filter would, with its phase lag."""
+
+    def __post_init__(self) -> None:
+        require(
+            self.kind in ("ideal", "butterworth", "none"),
+            "kind",
+            f"must be 'ideal', 'butterworth' or 'none', got {self.kind!r}",
+        )
+        require(self.phase in ("zero", "causal"), "phase", f"must be 'zero' or 'causal', got {self.phase!r}")
+        require(
+            isinstance(self.cutoff_hz, (int, float)) and not isinstance(self.cutoff_hz, bool),
+            "cutoff_hz",
+            "must be a number",
+        )
+        require(
+            bool(np.isfinite(self.cutoff_hz)) and self.cutoff_hz > 0.0,
+            "cutoff_hz",
+            f"must be > 0 Hz, got {self.cutoff_hz}",
+        )
+        require(
+            isinstance(self.order, int)
+            and not isinstance(self.order, bool)
+            and 1 <= self.order <= MAX_BUTTERWORTH_ORDER,
+            "order",
+            f"must be an integer in 1..{MAX_BUTTERWORTH_ORDER}, got {self.order!r}",
+        )
+
+    def apply(self, signal: FloatArray, dt_s: float) -> FloatArray:
+        """The filtered signal (same length), sampled at ``dt_s``."""
+        signal = np.asarray(signal, dtype=np.float64)
+        if self.kind == "none":
+            return signal.copy()
+        if self.kind == "ideal":
+            return ideal_lowpass(signal, dt_s, self.cutoff_hz)
+        fs = 1.0 / dt_s
+        require(
+            self.cutoff_hz < 0.5 * fs,
+            "cutoff_hz",
+            f"must be below the Nyquist frequency {0.5 * fs:g} Hz of the run's time step, got {self.cutoff_hz:g}",
+        )
+        sos = sps.butter(self.order, self.cutoff_hz, btype="lowpass", fs=fs, output="sos")
+        if self.phase == "zero":
+            padlen = 3 * (2 * sos.shape[0] + 1)  # sosfiltfilt's default; shorter signals are refused
+            require(signal.size > padlen, "cutoff_hz", f"the signal needs more than {padlen} samples to be filtered")
+            return np.asarray(sps.sosfiltfilt(sos, signal))
+        zi = sps.sosfilt_zi(sos) * signal[0]
+        return np.asarray(sps.sosfilt(sos, signal, zi=zi)[0])
+
+
+IDEAL_20_HZ = ContactForceFilter()
+"""The EN 50318:2002 evaluation filter (the default)."""
+
+
 @dataclass(frozen=True)
 class ContactStatistics:
     mean_n: float
@@ -81,7 +170,14 @@ class ContactStatistics:
     max_n: float
     min_n: float
     uplift_max_mm: float
+    """Largest contact-wire uplift at the section's supports over the whole run, whatever
+    pantograph caused it (the EN 50318:2002 statistic for one pantograph; with several, the same
+    number for each of them)."""
     contact_loss_pct: float
+    uplift_passage_max_mm: float = float("nan")
+    """Largest uplift at the section's supports while this pantograph passes them: at each support,
+    over the time its contact point is within half the support spacing of it (the per-pantograph
+    uplift of multi-pantograph evaluations). Not one of :data:`STATISTICS` (no reference range)."""
 
     def as_dict(self) -> dict[str, float]:
         return {k: float(getattr(self, k)) for k in STATISTICS}
@@ -92,8 +188,21 @@ def evaluate(
     section_m: tuple[float, float],
     pantograph: int = 0,
     cutoff_hz: float = FILTER_CUTOFF_HZ,
+    force_filter: ContactForceFilter | None = None,
 ) -> ContactStatistics:
-    """EN 50318 statistics of one pantograph's contact force over the section [start, end] m."""
+    """EN 50318 statistics of one pantograph's contact force over the section [start, end] m.
+
+    ``force_filter`` (default: the ideal low-pass at ``cutoff_hz``) is applied to the contact
+    force before the force statistics; contact loss counts the unfiltered force.
+    """
+    if force_filter is None:
+        force_filter = ContactForceFilter(cutoff_hz=cutoff_hz)
+    else:
+        require(
+            cutoff_hz == FILTER_CUTOFF_HZ,
+            "cutoff_hz",
+            "give the cut-off in force_filter.cutoff_hz when a force_filter is given",
+        )
     start, end = section_m
     require(end > start, "section_m", f"end must exceed start, got {section_m}")
     force = result.contact_force_n[pantograph]
@@ -107,12 +216,22 @@ def evaluate(
         f"the pantograph must run over the whole section {start:g}..{end:g} m",
     )
     raw = force[on]
-    filtered = ideal_lowpass(raw - raw.mean(), result.time_step_s, cutoff_hz) + raw.mean()
+    filtered = force_filter.apply(raw - raw.mean(), result.time_step_s) + raw.mean()
     sel = (pos[on] >= start) & (pos[on] <= end)
     f_sec = filtered[sel]
     mean, std = float(f_sec.mean()), float(f_sec.std())
     at = (result.support_x_m >= start - 1e-6) & (result.support_x_m <= end + 1e-6)
     uplift = float(np.max(result.support_uplift_m[at])) if np.any(at) else float("nan")
+    passage = float("nan")
+    if np.any(at):
+        xs = result.support_x_m
+        half = 0.5 * float(np.min(np.diff(xs))) if xs.size > 1 else np.inf
+        peaks = [
+            float(np.max(result.support_uplift_m[s, near]))
+            for s in np.flatnonzero(at)
+            if np.any(near := on & (np.abs(pos - xs[s]) <= half))
+        ]
+        passage = max(peaks) if peaks else float("nan")
     return ContactStatistics(
         mean_n=mean,
         std_n=std,
@@ -122,6 +241,7 @@ def evaluate(
         min_n=float(f_sec.min()),
         uplift_max_mm=1000.0 * uplift,
         contact_loss_pct=100.0 * float(np.mean(raw[sel] <= 0.0)),
+        uplift_passage_max_mm=1000.0 * passage,
     )
 
 

@@ -1,0 +1,135 @@
+"""Conventions as explicit options: each one tested where it cannot fake (issue item 2)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.signal as sps
+
+from models.dynamics import CatenaryResult, SimulationSettings, simulate
+from models.en50318 import ContactForceFilter, evaluate, reference_section_m, run_reference
+from models.pantograph import Train
+from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
+
+# --- the contact-force filter -----------------------------------------------------------------
+
+DT_S = 1.0e-3
+TIME_S = np.arange(4000) * DT_S
+LOW_HZ, HIGH_HZ = 5.0, 45.0
+SIGNAL_N = 120.0 + 30.0 * np.sin(2 * np.pi * LOW_HZ * TIME_S) + 10.0 * np.sin(2 * np.pi * HIGH_HZ * TIME_S + 0.3)
+
+
+def _butterworth_gain(f_hz: float, cutoff_hz: float, order: int, dt_s: float) -> float:
+    """|H| of the digital Butterworth (bilinear transform, pre-warped at the cut-off), closed form."""
+    ratio = np.tan(np.pi * f_hz * dt_s) / np.tan(np.pi * cutoff_hz * dt_s)
+    return float(1.0 / np.sqrt(1.0 + ratio ** (2 * order)))
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_zero_phase_butterworth_matches_scipy_and_the_closed_form_gain(order: int) -> None:
+    filt = ContactForceFilter(kind="butterworth", cutoff_hz=20.0, order=order, phase="zero")
+    out = filt.apply(SIGNAL_N, DT_S)
+    sos = sps.butter(order, 20.0, fs=1.0 / DT_S, output="sos")
+    assert np.max(np.abs(out - sps.sosfiltfilt(sos, SIGNAL_N))) < 1e-12
+    # away from the ends, each sinusoid comes out in phase, scaled by |H|^2 (forward + backward)
+    g_lo, g_hi = (_butterworth_gain(f, 20.0, order, DT_S) ** 2 for f in (LOW_HZ, HIGH_HZ))
+    expected = 120.0 + g_lo * 30.0 * np.sin(2 * np.pi * LOW_HZ * TIME_S)
+    expected += g_hi * 10.0 * np.sin(2 * np.pi * HIGH_HZ * TIME_S + 0.3)
+    inner = slice(1000, 3000)
+    assert np.max(np.abs(out[inner] - expected[inner])) < 1e-6
+
+
+def test_causal_butterworth_matches_scipy_and_lags_by_its_phase() -> None:
+    filt = ContactForceFilter(kind="butterworth", cutoff_hz=20.0, order=4, phase="causal")
+    out = filt.apply(SIGNAL_N, DT_S)
+    sos = sps.butter(4, 20.0, fs=1.0 / DT_S, output="sos")
+    ref = sps.sosfilt(sos, SIGNAL_N, zi=sps.sosfilt_zi(sos) * SIGNAL_N[0])[0]
+    assert np.max(np.abs(out - ref)) < 1e-12
+    _, h = sps.sosfreqz(sos, worN=[LOW_HZ, HIGH_HZ], fs=1.0 / DT_S)
+    expected = 120.0 + np.abs(h[0]) * 30.0 * np.sin(2 * np.pi * LOW_HZ * TIME_S + np.angle(h[0]))
+    expected += np.abs(h[1]) * 10.0 * np.sin(2 * np.pi * HIGH_HZ * TIME_S + 0.3 + np.angle(h[1]))
+    assert abs(np.abs(h[0]) - _butterworth_gain(LOW_HZ, 20.0, 4, DT_S)) < 1e-12
+    inner = slice(1000, 4000)
+    assert np.max(np.abs(out[inner] - expected[inner])) < 1e-6
+
+
+def test_no_filter_returns_the_signal_and_the_ideal_one_is_the_default() -> None:
+    assert np.array_equal(ContactForceFilter(kind="none").apply(SIGNAL_N, DT_S), SIGNAL_N)
+    ideal = ContactForceFilter().apply(SIGNAL_N, DT_S)
+    expected = 120.0 + 30.0 * np.sin(2 * np.pi * LOW_HZ * TIME_S)  # 45 Hz removed exactly (whole periods)
+    assert np.max(np.abs(ideal - expected)) < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"kind": "bessel"}, "kind"),
+        ({"cutoff_hz": 0.0}, "cutoff_hz"),
+        ({"cutoff_hz": float("nan")}, "cutoff_hz"),
+        ({"order": 0}, "order"),
+        ({"order": 2.0}, "order"),
+        ({"phase": "reverse"}, "phase"),
+    ],
+)
+def test_bad_filters_are_refused(kwargs: dict[str, object], field: str) -> None:
+    with pytest.raises(ValueError, match=rf"^{field}: "):
+        ContactForceFilter(**kwargs)  # type: ignore[arg-type]
+
+
+def test_a_butterworth_cutoff_above_nyquist_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"^cutoff_hz: "):
+        ContactForceFilter(kind="butterworth", cutoff_hz=600.0).apply(SIGNAL_N, DT_S)
+
+
+# --- evaluation of runs: filters and the uplift of each pantograph ----------------------------
+
+
+@pytest.fixture(scope="module")
+def two_pantograph_run() -> CatenaryResult:
+    """Two pantographs 60 m apart on a 5-span line (the second sees the wire the first set moving)."""
+    line = dataclasses.replace(EN50318_LINE, n_spans=5)
+    train = Train(300 / 3.6, (EN50318_PANTOGRAPH, EN50318_PANTOGRAPH), (0.0, 60.0))
+    return simulate(line, train, SimulationSettings())
+
+
+def test_uplift_per_pantograph_is_taken_over_its_own_passage(two_pantograph_run: CatenaryResult) -> None:
+    res = two_pantograph_run
+    section = (120.0, 240.0)
+    lead, trail = (evaluate(res, section, pantograph=p) for p in (0, 1))
+    # the whole-run maximum is the same number for both (its documented meaning)
+    assert lead.uplift_max_mm == trail.uplift_max_mm
+    # by hand: at each support of the section, while that pantograph is within 30 m of it
+    at = np.flatnonzero((res.support_x_m >= 120.0 - 1e-6) & (res.support_x_m <= 240.0 + 1e-6))
+    for p, stats in ((0, lead), (1, trail)):
+        pos = res.pantograph_position_m[p]
+        on = ~np.isnan(res.contact_force_n[p])
+        own = max(np.max(res.support_uplift_m[s, on & (np.abs(pos - res.support_x_m[s]) <= 30.0)]) for s in at)
+        assert stats.uplift_passage_max_mm == pytest.approx(1000.0 * own, rel=1e-12)
+        assert stats.uplift_passage_max_mm <= stats.uplift_max_mm
+    # the trailing pantograph lifts the already moving wire further than the leading one
+    assert trail.uplift_passage_max_mm > lead.uplift_passage_max_mm
+    assert lead.uplift_passage_max_mm < lead.uplift_max_mm
+
+
+def test_evaluate_takes_a_filter_and_the_ideal_default_is_unchanged(two_pantograph_run: CatenaryResult) -> None:
+    res = two_pantograph_run
+    section = (120.0, 240.0)
+    default = evaluate(res, section)
+    assert evaluate(res, section, force_filter=ContactForceFilter()) == default
+    raw = evaluate(res, section, force_filter=ContactForceFilter(kind="none"))
+    butter = evaluate(res, section, force_filter=ContactForceFilter(kind="butterworth", order=4))
+    # filtering removes variance; the mean is kept to round-off (the zero-phase pass has DC gain 1)
+    assert butter.std_n < raw.std_n and default.std_n < raw.std_n
+    assert abs(butter.mean_n - default.mean_n) < 0.5
+    assert raw.contact_loss_pct == default.contact_loss_pct  # counted on the unfiltered force
+    with pytest.raises(ValueError, match=r"^cutoff_hz: "):
+        evaluate(res, section, cutoff_hz=10.0, force_filter=ContactForceFilter())
+
+
+def test_a_4th_order_zero_phase_butterworth_lowers_sigma_by_about_1_n_on_the_reference_model() -> None:
+    """The reference data's independent implementation: sigma about 1 N below the ideal filter's."""
+    res, ideal = run_reference(300)
+    butter = evaluate(res, reference_section_m(), force_filter=ContactForceFilter(kind="butterworth", order=4))
+    assert 0.5 < ideal.std_n - butter.std_n < 2.0  # measured 1.31 N at 300 km/h (0.59 N at 250)
