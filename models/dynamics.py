@@ -166,6 +166,49 @@ def _pantograph_static(train: Train, p: int, lam: float, head_height_m: float, k
     return u
 
 
+def _pantograph_equilibrium(
+    train: Train, p: int, wc: float, k_c: float, speed: float
+) -> tuple[float, FloatArray, float]:
+    """Pantograph p in static equilibrium against a fixed wire at height ``wc``.
+
+    Returns the contact force, the pantograph's DOFs and the constant force on its lowest mass
+    that sets its springs' reference (0 unless ``force_reference == "start"``). The default
+    conventions take the closed forms (:func:`_static_contact_force`, :func:`_pantograph_static`);
+    the others solve the chain's equilibrium K u = f + r e_N - lam e_0, with the contact law
+    lam = f0 + k_c (u_0 - wc) (the reference-state preload, see :mod:`models.pantograph`).
+    """
+    panto = train.pantographs[p]
+    if panto.default_conventions:
+        lam = _static_contact_force(train, p, wc, k_c, speed)
+        return lam, _pantograph_static(train, p, lam, wc + lam / k_c, k_c), 0.0
+    n = panto.n_masses
+    kp = panto.matrices()[2]
+    f0 = panto.static_force_n
+    f_up = panto.uplift_force_n(speed)
+    f = (f_up - f0) * panto.aero_fractions()
+    f[0] += f0
+    if panto.force_reference == "start":
+        # the contact force is the uplift force; unknowns u_1..u_(N-1) and r
+        lam = f_up
+        u0 = wc + (lam - f0) / k_c
+        a = np.zeros((n, n))
+        a[:, : n - 1] = kp[:, 1:]
+        a[-1, -1] = -1.0
+        rhs = f - kp[:, 0] * u0
+        rhs[0] -= lam
+        sol = np.linalg.solve(a, rhs)
+        return lam, np.concatenate([[u0], sol[:-1]]), float(sol[-1])
+    a = np.zeros((n + 1, n + 1))
+    a[:n, :n] = kp
+    a[0, n] = 1.0
+    a[n, 0] = -k_c
+    a[n, n] = 1.0
+    sol = np.linalg.solve(a, np.concatenate([f, [f0 - k_c * wc]]))
+    if sol[n] >= 0.0:
+        return float(sol[n]), np.asarray(sol[:n], dtype=np.float64), 0.0
+    return 0.0, np.asarray(np.linalg.lstsq(kp, f, rcond=None)[0], dtype=np.float64), 0.0  # off the wire
+
+
 @functools.lru_cache(maxsize=4)
 def cached_model(line: Line, element_length_m: float) -> CatenaryModel:
     """:func:`models.catenary.build_model`, kept for the next run on the same line in this process
@@ -366,6 +409,8 @@ class _Stepper:
         self.p_tvec = np.zeros((n_p, nm))
         self.p_s0 = np.zeros((n_p, nm))
         self.p_g = np.zeros(n_p)
+        self.p_inverse: list[FloatArray] = []
+        self.p_force: list[FloatArray] = []
         for i, panto in enumerate(train.pantographs):
             k = panto.n_masses
             mp, cp, kp = panto.matrices()
@@ -373,12 +418,23 @@ class _Stepper:
             for r in range(3):
                 self.p_tmat[i, :k, r * nm : r * nm + k] = sp_inv @ (mp * p_mass[r] + cp * w[r] + kp * p_stiff[r])
             f = np.zeros(k)
-            f[-1] += panto.uplift_force_n(self.speed) - panto.static_force_n
+            if panto.aero_location == "lowest_mass":
+                f[-1] += panto.uplift_force_n(self.speed) - panto.static_force_n
+            else:
+                f += (panto.uplift_force_n(self.speed) - panto.static_force_n) * panto.aero_fractions()
             f[0] += panto.static_force_n
             self.p_tvec[i, :k] = sp_inv @ f
+            self.p_inverse.append(sp_inv)
+            self.p_force.append(f)
             self.p_s0[i, :k] = sp_inv[:, 0]
             self.p_g[i] = sp_inv[0, 0]
         self.head_offset = np.array([p.static_force_n / self.k_c for p in train.pantographs])
+
+    def set_reference_force(self, p: int, force_n: float) -> None:
+        """The constant force on pantograph p's lowest mass that sets its springs' reference."""
+        f = self.p_force[p].copy()
+        f[-1] += force_n
+        self.p_tvec[p, : f.size] = self.p_inverse[p] @ f
 
     def inverse_columns(self, idx: IntArray, half_width: int = 128) -> tuple[int, FloatArray]:
         """Columns S^-1[:, idx] on a window of the band, exact to round-off: (window start, values).
@@ -532,24 +588,26 @@ class _Stepper:
         prev_row = np.full(n_p, -1, dtype=np.int64)
         prev_wts = np.zeros((n_p, 4))
 
+        def place(p: int, wc: float) -> float:
+            """Pantograph p at rest in static equilibrium against the wire at height wc."""
+            lam_s, u, ref = _pantograph_equilibrium(train, p, wc, k_c, self.speed)
+            p_state[p] = 0.0
+            p_state[p, 0, : train.pantographs[p].n_masses] = u
+            if train.pantographs[p].force_reference == "start":
+                self.set_reference_force(p, ref)
+            return lam_s
+
         def enter(p: int, n: int) -> None:
             """Pantograph p comes onto the wire at step n: static against the wire as it is."""
             row = int(rows[p, n])
             k = int(tab.k[row])
-            wc = float(free_w[p, n, :k] @ buf[(n - 1) % 2, 1][tab.idx[row, :k]])
-            lam_s = _static_contact_force(train, p, wc, k_c, self.speed)
-            p_state[p] = 0.0
-            p_state[p, 0, : train.pantographs[p].n_masses] = _pantograph_static(train, p, lam_s, wc + lam_s / k_c, k_c)
+            place(p, float(free_w[p, n, :k] @ buf[(n - 1) % 2, 1][tab.idx[row, :k]]))
 
         for p in range(n_p):
             if on_wire[p, 0]:
                 row = int(rows[p, 0])
                 k = int(tab.k[row])
-                wc = float(free_w[p, 0, :k] @ x0[tab.idx[row, :k]])
-                lam[p] = _static_contact_force(train, p, wc, k_c, self.speed)
-                p_state[p, 0, : train.pantographs[p].n_masses] = _pantograph_static(
-                    train, p, lam[p], wc + lam[p] / k_c, k_c
-                )
+                lam[p] = place(p, float(free_w[p, 0, :k] @ x0[tab.idx[row, :k]]))
                 prev_row[p] = row
                 prev_wts[p] = free_w[p, 0]
                 contact_force[p, 0] = lam[p]
@@ -679,7 +737,7 @@ def _initial_static(
         new = np.empty_like(lam)
         for i, p in enumerate(active):
             idx, wts = model.contact_vector(float(positions[p]))
-            new[i] = _static_contact_force(train, int(p), float(wts @ x[idx]), k_c, train.speed_m_s)
+            new[i] = _pantograph_equilibrium(train, int(p), float(wts @ x[idx]), k_c, train.speed_m_s)[0]
         if np.max(np.abs(new - lam)) < 1e-9:
             break
         lam = new

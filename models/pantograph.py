@@ -2,19 +2,26 @@
 
 A pantograph is a vertical chain of lumped masses, head first: spring ``k[i]`` and damper
 ``c[i]`` join mass ``i`` to mass ``i + 1``, the last pair joins the lowest mass to the car roof.
-The uplift force acts on the lowest mass (EN 50318:2002 eq. 1 for the 2-mass reference model;
-the same arrangement for 3-mass models).
+The static uplift force is a preload of the chain: with the head at the reference height the
+springs hold it against the wire with exactly the static force (for a linear chain this is the
+same as the force acting on the lowest mass, EN 50318:2002 eq. 1, with the spring rest lengths
+that make that state an equilibrium). The aerodynamic part ``a + b v^2`` is an extra constant
+force; where it acts is :attr:`Pantograph.aero_location` (by default on the lowest mass, the
+frame).
 
-Reference state: the spring rest lengths are such that the pantograph is in equilibrium with the
-contact force equal to the static uplift force when its head touches the contact wire at the
-wire's design height (0 m). Moving the head up by u then lowers the static force by
-``k_roof * u``. This is a modelling assumption (EN 50318:2002 does not say where the frame
-spring is relaxed); it moves the mean contact force by about 1 N on the reference line.
+Reference state (:attr:`Pantograph.force_reference`): by default the springs are such that the
+pantograph is in equilibrium with the contact force equal to the static force when its head
+touches the contact wire at the wire's design height (0 m); moving the head up by u then lowers
+the static force by ``k_roof * u`` (EN 50318:2002 does not say where the frame spring is relaxed;
+this moves the mean contact force by about 1 N on the reference line). With ``"start"`` the
+springs are set so that the static contact force at the pantograph's start, in the coupled
+static equilibrium with the wire, is the given static force plus the aerodynamic part.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -31,13 +38,16 @@ MAX_UPLIFT_N = 1000.0
 """Largest static force, aerodynamic term or mean uplift (static + aerodynamic) at the speed."""
 PLAUSIBLE = "beyond any pantograph built; check the units"
 
+AeroLocation = Literal["lowest_mass", "head", "split"]
+ForceReference = Literal["design_height", "start"]
+
 
 @dataclass(frozen=True)
 class Pantograph:
     """A chain of lumped masses (head first) on springs and dampers, the last one to the roof.
 
     ``aero_a_n + aero_b_n_s2_m2 * v**2`` is an optional aerodynamic uplift added to the static
-    force on the lowest mass.
+    force, acting where :attr:`aero_location` says (by default on the lowest mass).
     """
 
     masses_kg: tuple[float, ...]
@@ -47,6 +57,28 @@ class Pantograph:
     aero_a_n: float = 0.0
     aero_b_n_s2_m2: float = 0.0
     name: str = "custom"
+    aero_location: AeroLocation = "lowest_mass"
+    """Where the aerodynamic force ``a + b v^2`` acts. ``"lowest_mass"`` (default, unchanged): on
+    the frame, with the static uplift, as EN 50318:2002 eq. 1 puts the uplift force on the frame
+    mass of its 2-mass model. ``"head"``: on the collector head, where lumped models that take
+    the aerodynamic force as a contact-force correction put it. ``"split"``: the fractions
+    :attr:`aero_split` per mass (head first), for a measured or computed share of the lift of
+    head and frame (which codes use which is not recorded in the references here; the option
+    makes the choice explicit). At constant speed it is a constant force: it changes the static state (the
+    springs' deflection, so the contact force through the roof spring) and nothing else."""
+    aero_split: tuple[float, ...] = ()
+    """Fractions of the aerodynamic force on each mass, head first (``"split"`` only): one per
+    mass, each >= 0, summing to 1 (within 1e-9)."""
+    force_reference: ForceReference = "design_height"
+    """Where the springs' reference (the state with contact force = the static force) is.
+    ``"design_height"`` (default, unchanged): the head at the contact wire's design height (0 m),
+    so the static contact force at the start is ``static + aero - k_roof * (head height)``,
+    not the force given. ``"start"``: the springs are set so that the contact force in the
+    coupled static equilibrium at the pantograph's start equals ``static + aero`` (the uplift
+    force at the speed; the static force given, without aerodynamic terms) exactly: the
+    convention of codes that start every pantograph in coupled static equilibrium with the wire
+    and take the force given as the static contact force there (the pantograph is adjusted to
+    a static force on the line; where its springs are relaxed is not part of EN 50318:2002)."""
 
     def __post_init__(self) -> None:
         for attr in ("masses_kg", "stiffnesses_n_m", "dampings_n_s_m"):
@@ -86,6 +118,37 @@ class Pantograph:
         require_at_most(
             abs(self.aero_b_n_s2_m2), MAX_UPLIFT_N / 100.0**2, "aero_b_n_s2_m2", PLAUSIBLE + " (in magnitude)"
         )
+        require(
+            self.aero_location in ("lowest_mass", "head", "split"),
+            "aero_location",
+            f"must be 'lowest_mass', 'head' or 'split', got {self.aero_location!r}",
+        )
+        object.__setattr__(self, "aero_split", tuple(float(v) for v in self.aero_split))
+        if self.aero_location == "split":
+            require(
+                len(self.aero_split) == n,
+                "aero_split",
+                f"needs one fraction per mass ({n}), got {len(self.aero_split)}",
+            )
+            for i, v in enumerate(self.aero_split):
+                require_finite(v, f"aero_split[{i}]")
+                require_non_negative(v, f"aero_split[{i}]")
+            require(
+                abs(sum(self.aero_split) - 1.0) <= 1e-9,
+                "aero_split",
+                f"the fractions must sum to 1, got {sum(self.aero_split):.12g}",
+            )
+        else:
+            require(
+                self.aero_split == (),
+                "aero_split",
+                "give fractions only with aero_location='split'",
+            )
+        require(
+            self.force_reference in ("design_height", "start"),
+            "force_reference",
+            f"must be 'design_height' or 'start', got {self.force_reference!r}",
+        )
 
     @property
     def n_masses(self) -> int:
@@ -94,6 +157,22 @@ class Pantograph:
     def uplift_force_n(self, speed_m_s: float) -> float:
         """Static plus aerodynamic uplift, F0 + a + b v^2 [N]."""
         return self.static_force_n + self.aero_a_n + self.aero_b_n_s2_m2 * speed_m_s**2
+
+    def aero_fractions(self) -> npt.NDArray[np.float64]:
+        """Share of the aerodynamic force on each mass, head first (sums to 1)."""
+        out = np.zeros(self.n_masses)
+        if self.aero_location == "split":
+            out[:] = self.aero_split
+        elif self.aero_location == "head":
+            out[0] = 1.0
+        else:
+            out[-1] = 1.0
+        return out
+
+    @property
+    def default_conventions(self) -> bool:
+        """Aerodynamic force on the lowest mass and springs referred to the design height."""
+        return self.aero_location == "lowest_mass" and self.force_reference == "design_height"
 
     def matrices(
         self,

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import scipy.signal as sps
 
-from models.dynamics import CatenaryResult, SimulationSettings, simulate
+from models.dynamics import CatenaryResult, SimulationSettings, _initial_static, cached_model, simulate
 from models.en50318 import ContactForceFilter, evaluate, reference_section_m, run_reference
-from models.pantograph import Train
-from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
+from models.pantograph import Pantograph, Train
+from models.presets import EN50318_LINE, EN50318_PANTOGRAPH, ILLUSTRATIVE_3MASS_PANTOGRAPH
 
 # --- the contact-force filter -----------------------------------------------------------------
 
@@ -133,3 +133,100 @@ def test_a_4th_order_zero_phase_butterworth_lowers_sigma_by_about_1_n_on_the_ref
     res, ideal = run_reference(300)
     butter = evaluate(res, reference_section_m(), force_filter=ContactForceFilter(kind="butterworth", order=4))
     assert 0.5 < ideal.std_n - butter.std_n < 2.0  # measured 1.31 N at 300 km/h (0.59 N at 250)
+
+
+# --- the pantograph: where the aerodynamic force acts, and the springs' reference -------------
+
+SHORT_LINE = dataclasses.replace(EN50318_LINE, n_spans=2)
+K_C = SimulationSettings().contact_stiffness_n_m
+
+
+def _two_mass(**kwargs: object) -> Pantograph:
+    """A 2-mass head with a frame spring stiff enough to show the conventions (500 N/m)."""
+    base = {
+        "masses_kg": (7.2, 15.0),
+        "stiffnesses_n_m": (4200.0, 500.0),
+        "dampings_n_s_m": (10.0, 90.0),
+        "static_force_n": 120.0,
+        "aero_a_n": 20.0,
+    }
+    return Pantograph(**{**base, **kwargs})  # type: ignore[arg-type]
+
+
+def _start_wire_height(train: Train, start_m: float) -> float:
+    """Contact-wire height under the leading pantograph in the coupled static state (the model's)."""
+    model = cached_model(SHORT_LINE, SimulationSettings().element_length_m)
+    x = _initial_static(model, train, np.array([start_m]), np.array([True]), K_C)
+    idx, w = model.contact_vector(start_m)
+    return float(w @ x[idx])
+
+
+def _first_forces(panto: Pantograph, speed_m_s: float = 80.0, start_m: float = 30.0) -> tuple[np.ndarray, Train]:
+    train = Train.single(speed_m_s, panto)
+    res = simulate(SHORT_LINE, train, SimulationSettings(run_from_m=start_m, run_to_m=start_m + 5.0))
+    return res.contact_force_n[0], train
+
+
+@pytest.mark.parametrize("location", ["lowest_mass", "head"])
+def test_the_static_contact_force_follows_the_closed_form_of_where_the_aero_force_acts(location: str) -> None:
+    """2 masses, design-height reference: the static force at the start from the chain by hand."""
+    panto = _two_mass(aero_location=location)
+    forces, train = _first_forces(panto)
+    wc = _start_wire_height(train, 30.0)
+    k0, k1 = panto.stiffnesses_n_m
+    f0, fa = panto.static_force_n, panto.aero_a_n
+    if location == "head":  # both springs carry f0 + fa - lam
+        s = 1 / k0 + 1 / k1
+        lam = (f0 + K_C * s * (f0 + fa) - K_C * wc) / (1 + K_C * s)
+    else:  # the frame spring carries f0 + fa - lam, the head spring f0 - lam
+        lam = (f0 + K_C * ((f0 + fa) / k1 + f0 / k0 - wc)) / (1 + K_C * (1 / k0 + 1 / k1))
+    assert forces[0] == pytest.approx(lam, abs=1e-6)
+
+
+def test_a_split_of_all_on_the_lowest_mass_is_the_default_to_round_off() -> None:
+    default, _ = _first_forces(_two_mass())
+    split, _ = _first_forces(_two_mass(aero_location="split", aero_split=(0.0, 1.0)))
+    head, _ = _first_forces(_two_mass(aero_location="head"))
+    assert np.nanmax(np.abs(split - default)) < 1e-9
+    assert np.nanmax(np.abs(head - default)) > 0.1
+
+
+@pytest.mark.parametrize(
+    "panto",
+    [
+        _two_mass(force_reference="start"),
+        _two_mass(force_reference="start", aero_location="head"),
+        dataclasses.replace(
+            ILLUSTRATIVE_3MASS_PANTOGRAPH, stiffnesses_n_m=(9430.0, 14100.0, 300.0), force_reference="start"
+        ),
+    ],
+    ids=["2-mass", "2-mass-aero-on-head", "3-mass"],
+)
+def test_with_the_start_reference_the_static_contact_force_at_the_start_is_the_one_given(panto: Pantograph) -> None:
+    """Static + aero to 1e-6 N at the start, and the start is an equilibrium of the stepped model."""
+    forces, train = _first_forces(panto, speed_m_s=0.1)
+    target = panto.uplift_force_n(train.speed_m_s)
+    assert abs(forces[0] - target) < 1e-6
+    # the start is an equilibrium of the stepped model too: at 0.1 m/s the force drifts by what
+    # moving the load along the wire does (< 1e-3 N in 20 ms, as with the default reference);
+    # a reference force missing in the stepper would leave k_roof x height unbalanced
+    design, _ = _first_forces(dataclasses.replace(panto, force_reference="design_height"), speed_m_s=0.1)
+    assert np.max(np.abs(forces[:20] - forces[0])) < 2e-3
+    assert np.max(np.abs(design[:20] - design[0])) < 2e-3
+    assert abs(design[0] - target) > 1.0  # the default reference: static + aero - k_roof x height
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"aero_location": "roof"}, "aero_location"),
+        ({"aero_location": "split"}, "aero_split"),
+        ({"aero_location": "split", "aero_split": (0.5, 0.6)}, "aero_split"),
+        ({"aero_location": "split", "aero_split": (-0.5, 1.5)}, r"aero_split\[0\]"),
+        ({"aero_split": (0.5, 0.5)}, "aero_split"),
+        ({"force_reference": "roof"}, "force_reference"),
+    ],
+)
+def test_bad_pantograph_conventions_are_refused(kwargs: dict[str, object], field: str) -> None:
+    with pytest.raises(ValueError, match=rf"^{field}: "):
+        _two_mass(**kwargs)
