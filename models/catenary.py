@@ -67,7 +67,8 @@ class CatenaryModel:
     stiffness: sp.csr_matrix
     """Wires and support springs, no droppers (free DOFs)."""
     damping: sp.csr_matrix
-    """Rayleigh alpha M + beta K plus end dashpots (free DOFs)."""
+    """Rayleigh alpha M + beta K (K of the wires) plus end dashpots (free DOFs); the droppers'
+    part, if the line puts beta on them, is :meth:`dropper_damping_matrix`."""
     constant_force_n: FloatArray
     """Gravity and the constant support forces (free DOFs)."""
     dropper_mw: IntArray
@@ -81,6 +82,32 @@ class CatenaryModel:
     @property
     def dropper_stiffness_n_m(self) -> float:
         return self.line.dropper_stiffness_n_m
+
+    @property
+    def dropper_damping_n_s_m(self) -> float:
+        """Viscous coefficient of every dropper from the Rayleigh term: beta k_d with
+        ``rayleigh_beta_on == "wires_and_taut_droppers"``, else 0."""
+        if self.line.rayleigh_beta_on == "wires_and_taut_droppers":
+            return self.line.rayleigh_beta_s * self.line.dropper_stiffness_n_m
+        return 0.0
+
+    def dropper_incidence(self) -> sp.csr_matrix:
+        """A (free DOFs x droppers): A^T x is the droppers' elongation from x (MW minus CW)."""
+        nd = self.dropper_mw.size
+        return sp.csr_matrix(
+            (
+                np.concatenate([np.ones(nd), -np.ones(nd)]),
+                (np.concatenate([self.dropper_mw, self.dropper_cw]), np.tile(np.arange(nd), 2)),
+            ),
+            shape=(self.free.size, nd),
+        )
+
+    def dropper_damping_matrix(self) -> sp.csr_matrix:
+        """The droppers' part of the assembled damping matrix, c_d A A^T (zero by default)."""
+        a = self.dropper_incidence()
+        out = (self.dropper_damping_n_s_m * (a @ a.T)).tocsr()
+        out.eliminate_zeros()
+        return out
 
     def to_free(self, global_dofs: IntArray) -> IntArray:
         """Positions of global DOFs in the free-DOF vector (raises if one is constrained)."""

@@ -6,7 +6,8 @@ the arithmetic of a step:
 
 1. the right-hand side. Generalized-alpha needs F + M P_m + K P_k + D P_d (P_. fixed
    combinations of x, v, a) plus the one-sided terms (the taut droppers' force, the previous
-   contact force). Since S = (c_M + c_C alpha) M + (c_K + c_C beta) K + c_C D + c_K K_d, the
+   contact force). Since S = (c_M + c_C alpha) M + (c_K + c_C beta) K + c_C D + c_K K_d (+ c_C C_d,
+   the droppers' Rayleigh damping c_dd A A^T when the line asks for it), the
    stiffness term is written through S itself: S^-1 K P_k = gamma_k P_k - S^-1 (...), and
    only the (symmetric, 6-diagonal) mass matrix is multiplied per step;
 2. one solve with the banded factor of S (its leading block on the DOFs stepped), as S =
@@ -257,6 +258,7 @@ def run_steps(
     e0: np.ndarray,
     c_taut: float,
     c_kd: float,
+    c_dd: float,
     g_mat: np.ndarray,
     d_lo: np.ndarray,
     d_hi: np.ndarray,
@@ -326,6 +328,12 @@ def run_steps(
             t = e[j]
             f = c_taut * t if t > 0.0 else 0.0
             f += c_kd * (pk[mw[j]] - pk[cw[j]])
+            if c_dd != 0.0:  # the droppers' Rayleigh damping (zero by default)
+                f += c_dd * (
+                    dash_coef[0] * (xs[mw[j]] - xs[cw[j]])
+                    + dash_coef[1] * (vs[mw[j]] - vs[cw[j]])
+                    + dash_coef[2] * (acc[mw[j]] - acc[cw[j]])
+                )
             if mw[j] < m:
                 work[mw[j]] += f
             if cw[j] < m:

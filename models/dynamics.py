@@ -336,6 +336,9 @@ class _Stepper:
             shape=(nf, nd),
         )
         s_mat = c_m * model.mass + c_c * model.damping + c_k * (model.stiffness + k_d * (a_mat @ a_mat.T))
+        self.c_dd = c_dd = model.dropper_damping_n_s_m
+        if c_dd != 0.0:  # the droppers' share of the Rayleigh term (Line.rayleigh_beta_on)
+            s_mat = s_mat + c_c * c_dd * (a_mat @ a_mat.T)
         self.band, kd = _upper_band(s_mat)
         if kd != BANDWIDTH:  # the compiled passes are written out for this band (and M's)
             raise RuntimeError(f"the effective matrix has half-bandwidth {kd}, the stepper handles {BANDWIDTH}")
@@ -377,6 +380,8 @@ class _Stepper:
         self.gamma_k = gamma_k = 1.0 / (c_k + c_c * br)
         q_coef = coef_m - gamma_k * (c_m + c_c * ar) * coef_k
         self.dash_coef = w - gamma_k * c_c * coef_k
+        # with dropper damping C_d = c_dd A A^T: S gains c_C C_d, the RHS C_d (w . [x, v, a]); both
+        # enter per dropper as c_dd A^T (dash_coef . [x, v, a]), the dashpots' form
         self.c_kd = -gamma_k * c_k * k_d
         dash_diag = dashpot.diagonal()
         self.dash_idx = np.flatnonzero(dash_diag).astype(np.int64)
@@ -629,7 +634,7 @@ class _Stepper:
                 self.v_upper, self.scale, self.m_upper, self.const, self.gamma_k,
                 combined, coupling, np.asarray(active_dofs, dtype=np.int64),
                 self.dash_idx, self.dash_val, self.dash_coef,
-                mw, cw, e0, -af * self.k_d, self.c_kd,
+                mw, cw, e0, -af * self.k_d, self.c_kd, self.c_dd,
                 self.g_mat, self.d_lo, self.d_hi, self.d_off, self.d_values,
                 rows, free_w, on_wire, tab.k, tab.idx, tab.lo, tab.hi, tab.off, tab.values, tab.dcols, tab.local,
                 self.p_tmat, self.p_tvec, self.p_s0, self.p_g, self.head_offset, self.update,

@@ -115,6 +115,7 @@ class SteadyArm:
 
 
 EndCondition = Literal["pinned", "absorbing"]
+RayleighBetaScope = Literal["wires", "wires_and_taut_droppers"]
 
 
 @dataclass(frozen=True)
@@ -148,6 +149,16 @@ class Line:
     end_condition: EndCondition = "pinned"
     rayleigh_alpha_1_s: float = 0.0
     rayleigh_beta_s: float = 0.0
+    rayleigh_beta_on: RayleighBetaScope = "wires"
+    """What the Rayleigh stiffness term beta K damps. ``"wires"`` (default, unchanged): the wires'
+    stiffness (with the support springs), not the droppers; a slack dropper then has no damping
+    from the Rayleigh term either way. ``"wires_and_taut_droppers"``: beta times the whole
+    assembled stiffness with every dropper taut (beta k_d on each dropper's elongation rate,
+    constant in time, also while a dropper is slack), the convention of codes that form C =
+    alpha M + beta K once from the assembled initial stiffness (the issue notes that many do;
+    on the reference line at 320 km/h the choice moves sigma by about 4 % and the actual
+    minimum by up to 45 %). The reference data gives beta = 1e-4 s without saying which
+    stiffness it multiplies."""
 
     def __post_init__(self) -> None:
         require(
@@ -205,6 +216,11 @@ class Line:
         require_at_most(self.rayleigh_alpha_1_s, MAX_RAYLEIGH_ALPHA_1_S, "rayleigh_alpha_1_s", OVERDAMPED)
         require_non_negative(self.rayleigh_beta_s, "rayleigh_beta_s")
         require_at_most(self.rayleigh_beta_s, MAX_RAYLEIGH_BETA_S, "rayleigh_beta_s", OVERDAMPED)
+        require(
+            self.rayleigh_beta_on in ("wires", "wires_and_taut_droppers"),
+            "rayleigh_beta_on",
+            f"must be 'wires' or 'wires_and_taut_droppers', got {self.rayleigh_beta_on!r}",
+        )
 
     @property
     def length_m(self) -> float:

@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 import scipy.signal as sps
 
+from models.catenary import build_model
 from models.dynamics import CatenaryResult, SimulationSettings, _initial_static, cached_model, simulate
 from models.en50318 import ContactForceFilter, evaluate, reference_section_m, run_reference
 from models.pantograph import Pantograph, Train
 from models.presets import EN50318_LINE, EN50318_PANTOGRAPH, ILLUSTRATIVE_3MASS_PANTOGRAPH
+from tests.test_catenary_dynamics import reference_run
 
 # --- the contact-force filter -----------------------------------------------------------------
 
@@ -230,3 +232,46 @@ def test_with_the_start_reference_the_static_contact_force_at_the_start_is_the_o
 def test_bad_pantograph_conventions_are_refused(kwargs: dict[str, object], field: str) -> None:
     with pytest.raises(ValueError, match=rf"^{field}: "):
         _two_mass(**kwargs)
+
+
+# --- the Rayleigh stiffness term on the droppers -----------------------------------------------
+
+
+def test_beta_on_the_droppers_is_the_assembled_matrix_in_the_stepper() -> None:
+    """The stepper with beta on the taut droppers equals the brute-force generalized-alpha solve
+    whose damping matrix is the assembled one, C = alpha M + beta (K_wires + K_droppers,taut)."""
+    line = dataclasses.replace(EN50318_LINE, n_spans=2, rayleigh_beta_on="wires_and_taut_droppers")
+    model = build_model(line, element_length_m=1.0)
+    c_d = model.dropper_damping_matrix()
+    k_all = model.stiffness + line.dropper_stiffness_n_m * (model.dropper_incidence() @ model.dropper_incidence().T)
+    diff = (model.damping + c_d) - (line.rayleigh_alpha_1_s * model.mass + line.rayleigh_beta_s * k_all)
+    assert abs(diff).max() < 1e-12 * abs(model.damping).max()  # (no end dashpots on pinned ends)
+    settings = SimulationSettings(time_step_s=1e-3, element_length_m=1.0, run_from_m=20.0, run_to_m=110.0)
+    train = Train.single(300 / 3.6, EN50318_PANTOGRAPH)
+    fast = simulate(model, train, settings)
+    n_steps = 400
+    slow = reference_run(dataclasses.replace(model, damping=(model.damping + c_d).tocsr()), train, settings, n_steps)
+    np.testing.assert_allclose(fast.contact_force_n[0, :n_steps], slow, rtol=1e-7, atol=1e-6)
+    wires_only = simulate(build_model(dataclasses.replace(line, rayleigh_beta_on="wires"), 1.0), train, settings)
+    assert np.max(np.abs(wires_only.contact_force_n[0, :n_steps] - slow)) > 1e-3  # the option shows
+
+
+def test_the_droppers_damping_power_is_v_c_v_of_the_assembled_dropper_part() -> None:
+    """Power dissipated by the droppers' Rayleigh term, v^T C_d v from the assembled matrix, equals
+    beta k_d times the squared elongation rates the run records; zero with the default."""
+    line = dataclasses.replace(EN50318_LINE, n_spans=3, rayleigh_beta_on="wires_and_taut_droppers")
+    model = cached_model(line, 0.5)
+    res = simulate(model, Train.single(300 / 3.6, EN50318_PANTOGRAPH), SimulationSettings())
+    in_line = np.flatnonzero(model.mesh.dropper_in_line)
+    v = np.zeros((model.free.size, res.time_s.size))
+    v[model.dropper_mw[in_line]] = res.mw_velocity_m_s
+    v[model.dropper_cw[in_line]] = res.cw_velocity_m_s
+    c_d = model.dropper_damping_matrix()
+    # the matrix's rows of the anchor spans' droppers are left out with their velocities (zero in v)
+    power_matrix = np.einsum("it,it->t", v, c_d @ v)
+    rate = res.mw_velocity_m_s - res.cw_velocity_m_s
+    power_droppers = line.rayleigh_beta_s * line.dropper_stiffness_n_m * np.sum(rate**2, axis=0)
+    np.testing.assert_allclose(power_matrix, power_droppers, rtol=1e-12, atol=1e-15)
+    energy_j = float(np.sum(power_matrix) * res.time_step_s)
+    assert energy_j > 0.5  # 2.79 J over the passage on these 3 spans at 300 km/h
+    assert cached_model(dataclasses.replace(line, rayleigh_beta_on="wires"), 0.5).dropper_damping_matrix().nnz == 0
