@@ -15,17 +15,24 @@ the penalty contact of each pantograph head with the contact wire. Every step is
 
 The step itself is compiled (:mod:`models.catenary_kernel`); here the model is laid out for it.
 
-Time origin: t = 0 when the leading pantograph is at ``run_from_m``; each pantograph is in
-contact between ``run_from_m`` and ``run_to_m``; the run ends when the last one leaves.
+Time origin and start (:attr:`SimulationSettings.pantograph_start`): by default t = 0 when the
+leading pantograph is at ``run_from_m``, and each pantograph comes onto the wire there (the
+trailing ones on a wire the leading one has set moving); with ``"all_on_wire"`` every
+pantograph is on the wire at t = 0, the leading one at ``run_from_m`` and the others behind it
+by their offsets, all in coupled static equilibrium with the wire. Each is in contact until
+``run_to_m``; the run ends when the last one leaves. :func:`section_settings` sets the window
+from an analysis section and run-in/run-out distances.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -39,6 +46,8 @@ from .fe import CW, FloatArray, IntArray, dof, hermite_shape
 from .integrators import GeneralizedAlpha
 from .line import Line, require, require_positive
 from .pantograph import Train
+
+PantographStart = Literal["enter_at_run_from", "all_on_wire"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +64,18 @@ class SimulationSettings:
     """Where they leave; default: the last support of the line."""
     skip_quiet_wire: bool = True
     """Do not step the wire ahead of the waves, which is still at rest (:func:`quiet_front`)."""
+    pantograph_start: PantographStart = "enter_at_run_from"
+    """``"enter_at_run_from"`` (default, unchanged): the leading pantograph is at ``run_from_m`` at
+    t = 0 and every pantograph comes onto the wire when it reaches ``run_from_m``, in static
+    equilibrium against the wire as it is then (a trailing one starts from rest on a wire the
+    leading one has already set moving). ``"all_on_wire"``: at t = 0 every pantograph is on the
+    wire at its own start, the leading one at ``run_from_m`` and the others behind it by their
+    offsets (on the modelled wire, anchor spans included), the wire and all pantographs in
+    coupled static equilibrium;
+    with a run-in distance before the analysis section (:func:`section_settings`) this is the
+    start the issue describes codes as using (a pantograph starting in static contact, EN 50318
+    leaving the length of the run-in to the user as long as the analysis section is clear of
+    the initial transient)."""
 
     def __post_init__(self) -> None:
         require_positive(self.time_step_s, "time_step_s")
@@ -62,6 +83,26 @@ class SimulationSettings:
         GeneralizedAlpha(self.spectral_radius)
         require_positive(self.element_length_m, "element_length_m")
         require_positive(self.contact_stiffness_n_m, "contact_stiffness_n_m")
+        require(
+            self.pantograph_start in ("enter_at_run_from", "all_on_wire"),
+            "pantograph_start",
+            f"must be 'enter_at_run_from' or 'all_on_wire', got {self.pantograph_start!r}",
+        )
+
+    def start_positions_m(self, line: Line, train: Train) -> FloatArray:
+        """Where each pantograph's contact point is at t = 0 (front to back): the leading one at
+        ``run_from_m``, the others behind it by their offsets."""
+        start, _ = self.run_window_m(line)
+        starts = start - np.asarray(train.pantograph_offsets_m)
+        if self.pantograph_start == "all_on_wire":
+            lo = -line.anchor_spans * line.span_length_m
+            require(
+                starts[-1] >= lo,
+                "run_from_m",
+                f"with pantograph_start='all_on_wire' the last pantograph starts {train.pantograph_offsets_m[-1]:g} m "
+                f"behind run_from_m, at {starts[-1]:g} m, which must lie on the modelled wire (>= {lo:g} m)",
+            )
+        return starts
 
     def run_window_m(self, line: Line) -> tuple[float, float]:
         start = 0.0 if self.run_from_m is None else float(self.run_from_m)
@@ -242,7 +283,11 @@ def simulate(
     n_steps = int(np.ceil((run_to - run_from + offsets[-1]) / (speed * dt))) + 1
     time_s = np.arange(n_steps, dtype=np.float64) * dt
     positions = run_from + speed * time_s[None, :] - offsets[:, None]
-    on_wire = (positions >= run_from) & (positions <= run_to)
+    if settings.pantograph_start == "enter_at_run_from":
+        on_wire = (positions >= run_from) & (positions <= run_to)
+    else:  # each on the wire from its own start
+        settings.start_positions_m(line, train)
+        on_wire = positions <= run_to
     k_c = settings.contact_stiffness_n_m
     k_d = model.dropper_stiffness_n_m
     x = _initial_static(model, train, positions[:, 0], on_wire[:, 0], k_c)
@@ -685,6 +730,28 @@ def _leading_block_coupling(band: FloatArray, x_rest: FloatArray) -> FloatArray:
     return coupling
 
 
+def section_settings(
+    section_m: tuple[float, float],
+    run_in_m: float,
+    run_out_m: float,
+    base: SimulationSettings | None = None,
+) -> SimulationSettings:
+    """Settings that start every pantograph on the wire in coupled static equilibrium at least
+    ``run_in_m`` before the analysis section (the leading one exactly, the others further back by
+    their offsets) and keep each in contact until ``run_out_m`` past its end
+    (``pantograph_start="all_on_wire"``; the other settings from ``base``)."""
+    start, end = section_m
+    require(end > start, "section_m", f"end must exceed start, got {section_m}")
+    require(bool(np.isfinite(run_in_m)) and run_in_m >= 0.0, "run_in_m", f"must be >= 0 m, got {run_in_m}")
+    require(bool(np.isfinite(run_out_m)) and run_out_m >= 0.0, "run_out_m", f"must be >= 0 m, got {run_out_m}")
+    return dataclasses.replace(
+        base or SimulationSettings(),
+        run_from_m=start - run_in_m,
+        run_to_m=end + run_out_m,
+        pantograph_start="all_on_wire",
+    )
+
+
 def quiet_front(
     model: CatenaryModel,
     train: Train,
@@ -749,4 +816,4 @@ def _initial_static(
     return x
 
 
-__all__ = ["CatenaryResult", "SimulationSettings", "cached_model", "quiet_front", "simulate"]
+__all__ = ["CatenaryResult", "SimulationSettings", "cached_model", "quiet_front", "section_settings", "simulate"]

@@ -9,7 +9,16 @@ import pytest
 import scipy.signal as sps
 
 from models.catenary import build_model
-from models.dynamics import CatenaryResult, SimulationSettings, _initial_static, cached_model, simulate
+from models.dynamics import (
+    CatenaryResult,
+    SimulationSettings,
+    _initial_static,
+    _static_contact_force,
+    _Stepper,
+    cached_model,
+    section_settings,
+    simulate,
+)
 from models.en50318 import ContactForceFilter, evaluate, reference_section_m, run_reference
 from models.pantograph import Pantograph, Train
 from models.presets import EN50318_LINE, EN50318_PANTOGRAPH, ILLUSTRATIVE_3MASS_PANTOGRAPH
@@ -275,3 +284,90 @@ def test_the_droppers_damping_power_is_v_c_v_of_the_assembled_dropper_part() -> 
     energy_j = float(np.sum(power_matrix) * res.time_step_s)
     assert energy_j > 0.5  # 2.79 J over the passage on these 3 spans at 300 km/h
     assert cached_model(dataclasses.replace(line, rayleigh_beta_on="wires"), 0.5).dropper_damping_matrix().nnz == 0
+
+
+# --- every pantograph on the wire from the start, in coupled static equilibrium ----------------
+
+FOUR_SPANS = dataclasses.replace(EN50318_LINE, n_spans=4)
+TWO_PANTOGRAPHS_60_M = (EN50318_PANTOGRAPH, EN50318_PANTOGRAPH), (0.0, 60.0)
+
+
+def _two(speed_m_s: float) -> Train:
+    return Train(speed_m_s, *TWO_PANTOGRAPHS_60_M)
+
+
+def test_all_on_wire_starts_in_the_coupled_static_equilibrium() -> None:
+    """Both contact forces at t = 0 are the static ones with both loads on the wire (solved here
+    by the model's nonlinear statics and the pantograph's closed form), and the stepped model
+    stays there: at 0.1 m/s the forces drift by < 1e-2 N in 20 steps (3e-3 N measured, the moving
+    load's own quasi-static change; entering against a fixed wire would jump by tens of N)."""
+    train = _two(1.0)
+    settings = SimulationSettings(time_step_s=0.01, run_from_m=90.0, run_to_m=91.0, pantograph_start="all_on_wire")
+    res = simulate(FOUR_SPANS, train, settings)
+    f0 = res.contact_force_n[:, 0]
+    model = cached_model(FOUR_SPANS, settings.element_length_m)
+    state = model.static_with_loads([(90.0, float(f0[0])), (30.0, float(f0[1]))])
+    x = state.displacement_m[model.free]
+    for p, pos in ((0, 90.0), (1, 30.0)):
+        idx, w = model.contact_vector(pos)
+        assert abs(_static_contact_force(train, p, float(w @ x[idx]), K_C, 1.0) - f0[p]) < 1e-6
+    alone = simulate(FOUR_SPANS, Train.single(1.0, EN50318_PANTOGRAPH), settings).contact_force_n[0, 0]
+    assert abs(alone - f0[0]) > 1e-3  # the trailing pantograph's load is felt 60 m ahead (coupled)
+    # the first 20 steps at 0.1 m/s, stepped as simulate() steps them, from that state
+    slow = _two(0.1)
+    fine = dataclasses.replace(settings, time_step_s=1e-3)
+    n_steps = 20
+    positions = np.array([[90.0], [30.0]]) + 0.1 * 1e-3 * np.arange(n_steps)[None, :]
+    on_wire = np.ones_like(positions, dtype=bool)
+    x0 = _initial_static(model, slow, positions[:, 0], on_wire[:, 0], K_C)
+    forces, _ = _Stepper(model, slow, fine).run(x0, positions, on_wire, np.zeros(0, dtype=np.int64))
+    assert np.max(np.abs(forces - forces[:, :1])) < 1e-2
+    assert np.max(np.abs(forces[:, 0] - f0)) < 1e-6  # the same static state at 0.1 m/s (no aero)
+
+
+def test_a_coupled_start_equals_a_longer_run_in_which_both_are_already_in_contact() -> None:
+    """Start both pantographs on the wire at 120 m / 60 m, or 30 m earlier and let them run there:
+    at a quasi-static 1 m/s the forces from there on agree within 1 N (what is left is the longer
+    run's ringing, about proportional to the speed); with the old convention the trailing one
+    enters from rest against a fixed wire and its force is off by tens of newtons."""
+    train = _two(1.0)
+
+    def run(run_from_m: float, start: str) -> CatenaryResult:
+        settings = SimulationSettings(time_step_s=0.01, run_from_m=run_from_m, run_to_m=170.0)
+        return simulate(FOUR_SPANS, train, dataclasses.replace(settings, pantograph_start=start))  # type: ignore[arg-type]
+
+    long, coupled, entering = run(90.0, "all_on_wire"), run(120.0, "all_on_wire"), run(90.0, "enter_at_run_from")
+    for other, bound in ((coupled, 1.0), (entering, None)):
+        worst = 0.0
+        for p in (0, 1):
+            xs, fs = other.pantograph_position_m[p], other.contact_force_n[p]
+            sel = (xs >= 120.0 - 60.0 * p) & ~np.isnan(fs) & (other.pantograph_position_m[0] < 169.0)
+            xl, fl = long.pantograph_position_m[p], long.contact_force_n[p]
+            worst = max(worst, float(np.max(np.abs(fs[sel] - np.interp(xs[sel], xl, fl)))))
+        if bound is None:
+            assert worst > 10.0
+        else:
+            assert worst < bound
+        print(f"coupled-start check: max |difference| to the longer run {worst:.3f} N")
+
+
+def test_section_settings_give_every_pantograph_its_run_in_and_run_out() -> None:
+    train = _two(300 / 3.6)
+    settings = section_settings((120.0, 180.0), run_in_m=60.0, run_out_m=30.0)
+    res = simulate(FOUR_SPANS, train, settings)
+    for p, offset in enumerate(train.pantograph_offsets_m):
+        pos = res.pantograph_position_m[p][~np.isnan(res.contact_force_n[p])]
+        assert pos[0] == pytest.approx(60.0 - offset)
+        assert pos[-1] >= 210.0 - 300 / 3.6 * settings.time_step_s
+    stats = [evaluate(res, (120.0, 180.0), pantograph=p) for p in (0, 1)]
+    assert all(np.isfinite(s.std_n) for s in stats)
+
+
+def test_all_on_wire_needs_the_last_pantograph_on_the_modelled_wire() -> None:
+    train = Train(80.0, (EN50318_PANTOGRAPH, EN50318_PANTOGRAPH), (0.0, 200.0))
+    with pytest.raises(ValueError, match=r"^run_from_m: "):
+        simulate(FOUR_SPANS, train, SimulationSettings(run_from_m=100.0, pantograph_start="all_on_wire"))
+    with pytest.raises(ValueError, match=r"^pantograph_start: "):
+        SimulationSettings(pantograph_start="behind")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^run_in_m: "):
+        section_settings((120.0, 180.0), run_in_m=-1.0, run_out_m=0.0)
