@@ -176,6 +176,7 @@ def pantograph_from_spec(spec: PantographSpec, i: int, train: Loc = ("train",)) 
                 static_force_n=spec.static_force_n or base.static_force_n,
                 aero_a_n=spec.aero_a_n,
                 aero_b_n_s2_m2=spec.aero_b_n_s2_m2,
+                **_pantograph_conventions(spec),
             )
     with at((*prefix, "model")):
         return Pantograph(
@@ -186,7 +187,17 @@ def pantograph_from_spec(spec: PantographSpec, i: int, train: Loc = ("train",)) 
             aero_a_n=spec.aero_a_n,
             aero_b_n_s2_m2=spec.aero_b_n_s2_m2,
             name="custom",
+            **_pantograph_conventions(spec),
         )
+
+
+def _pantograph_conventions(spec: PantographSpec) -> dict[str, Any]:
+    """The convention fields of a pantograph spec (docs/catenary.md)."""
+    return {
+        "aero_location": spec.aero_location,
+        "aero_split": tuple(spec.aero_split or ()),
+        "force_reference": spec.force_reference,
+    }
 
 
 def train_from_spec(spec: TrainSpec, prefix: Loc = ("train",)) -> Train:
@@ -369,9 +380,23 @@ def assessment_from_request(req: AssessmentRequest) -> Assessment:
     fat = fatigue_from_spec(req.fatigue)
     opts = req.options
     with at(("options",), lambda loc: loc if loc else ()):
-        settings = SimulationSettings(time_step_s=opts.time_step_s, element_length_m=opts.element_length_m)
+        settings = SimulationSettings(
+            time_step_s=opts.time_step_s,
+            element_length_m=opts.element_length_m,
+            pantograph_start=opts.pantograph_start,
+        )
     if opts.element_length_m > line.span_length_m:
         raise SpecError(("options", "element_length_m"), "is longer than a span")
+    if opts.pantograph_start == "all_on_wire":
+        room = line.anchor_spans * line.span_length_m
+        for t in types:
+            if t.train.pantograph_offsets_m[-1] > room:
+                raise SpecError(
+                    ("options", "pantograph_start"),
+                    f"'all_on_wire' needs every pantograph on the modelled wire at the start: train type "
+                    f"{t.name!r} spans {t.train.pantograph_offsets_m[-1]:g} m behind the first support, the anchor "
+                    f"spans {room:g} m (raise line.anchor_spans)",
+                )
     analysis = opts.analysis_spans
     if analysis is not None and not 1 <= analysis[0] <= analysis[1] <= line.n_spans:
         raise SpecError(("options", "analysis_spans"), f"must satisfy 1 <= first <= last <= {line.n_spans}")

@@ -100,6 +100,12 @@ class LineSpec(Strict):
     rayleigh_beta_s: float | None = Field(
         None, ge=0, le=ml.MAX_RAYLEIGH_BETA_S, description="Rayleigh stiffness coefficient [s] (above: overdamped)"
     )
+    rayleigh_beta_on: Literal["wires", "wires_and_taut_droppers"] | None = Field(
+        None,
+        description="What the Rayleigh stiffness term damps: the wires only (the preset's, the model's default) or "
+        "the wires and every dropper as if taut (beta k_d on each dropper, as codes forming C from the assembled "
+        "stiffness do); docs/catenary.md",
+    )
 
 
 # --- train, traffic -------------------------------------------------------------------------
@@ -137,6 +143,24 @@ class PantographSpec(Strict):
         f"(0, {mp.MAX_UPLIFT_N:g}] N at the speed",
     )
     position_m: float = Field(0.0, ge=0, description="Distance behind the leading pantograph [m]")
+    aero_location: Literal["lowest_mass", "head", "split"] = Field(
+        "lowest_mass",
+        description="Where the aerodynamic force a + b v^2 acts: the lowest mass (the frame, EN 50318:2002 eq. 1; "
+        "default), the head, or split by aero_split; docs/catenary.md",
+    )
+    aero_split: list[Annotated[float, Field(ge=0, le=1)]] | None = Field(
+        None,
+        min_length=1,
+        max_length=6,
+        description="With aero_location 'split': the share of the aerodynamic force on each mass, head first, "
+        "summing to 1",
+    )
+    force_reference: Literal["design_height", "start"] = Field(
+        "design_height",
+        description="Where the springs give the static force: with the head at the contact wire's design height "
+        "(default; the static contact force at the start is then lower by the roof spring times the wire's "
+        "static lift) or at the pantograph's start (the static contact force there is static + aero exactly)",
+    )
 
 
 class TrainSpec(Strict):
@@ -309,6 +333,12 @@ class OptionsSpec(Strict):
         None,
         strict=False,  # a JSON array for the pair; its items stay strict integers
         description="Spans of the contact-force statistics (default: the middle two)",
+    )
+    pantograph_start: Literal["enter_at_run_from", "all_on_wire"] = Field(
+        "enter_at_run_from",
+        description="How the pantographs start: each coming onto the wire at the line's first support against the "
+        "wire as it finds it (default), or all on the wire at the start in coupled static equilibrium (the "
+        "leading one at the first support, the others behind it on the anchor spans); docs/catenary.md",
     )
 
 
