@@ -174,7 +174,8 @@ def _start_wire_height(train: Train, start_m: float) -> float:
 
 def _first_forces(panto: Pantograph, speed_m_s: float = 80.0, start_m: float = 30.0) -> tuple[np.ndarray, Train]:
     train = Train.single(speed_m_s, panto)
-    res = simulate(SHORT_LINE, train, SimulationSettings(run_from_m=start_m, run_to_m=start_m + 5.0))
+    run_m = min(5.0, 0.5 * speed_m_s)  # 0.5 s of run at most (500 steps)
+    res = simulate(SHORT_LINE, train, SimulationSettings(run_from_m=start_m, run_to_m=start_m + run_m))
     return res.contact_force_n[0], train
 
 
