@@ -15,17 +15,24 @@ the penalty contact of each pantograph head with the contact wire. Every step is
 
 The step itself is compiled (:mod:`models.catenary_kernel`); here the model is laid out for it.
 
-Time origin: t = 0 when the leading pantograph is at ``run_from_m``; each pantograph is in
-contact between ``run_from_m`` and ``run_to_m``; the run ends when the last one leaves.
+Time origin and start (:attr:`SimulationSettings.pantograph_start`): by default t = 0 when the
+leading pantograph is at ``run_from_m``, and each pantograph comes onto the wire there (the
+trailing ones on a wire the leading one has set moving); with ``"all_on_wire"`` every
+pantograph is on the wire at t = 0, the leading one at ``run_from_m`` and the others behind it
+by their offsets, all in coupled static equilibrium with the wire. Each is in contact until
+``run_to_m``; the run ends when the last one leaves. :func:`section_settings` sets the window
+from an analysis section and run-in/run-out distances.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -39,6 +46,8 @@ from .fe import CW, FloatArray, IntArray, dof, hermite_shape
 from .integrators import GeneralizedAlpha
 from .line import Line, require, require_positive
 from .pantograph import Train
+
+PantographStart = Literal["enter_at_run_from", "all_on_wire"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +64,18 @@ class SimulationSettings:
     """Where they leave; default: the last support of the line."""
     skip_quiet_wire: bool = True
     """Do not step the wire ahead of the waves, which is still at rest (:func:`quiet_front`)."""
+    pantograph_start: PantographStart = "enter_at_run_from"
+    """``"enter_at_run_from"`` (default, unchanged): the leading pantograph is at ``run_from_m`` at
+    t = 0 and every pantograph comes onto the wire when it reaches ``run_from_m``, in static
+    equilibrium against the wire as it is then (a trailing one starts from rest on a wire the
+    leading one has already set moving). ``"all_on_wire"``: at t = 0 every pantograph is on the
+    wire at its own start, the leading one at ``run_from_m`` and the others behind it by their
+    offsets (on the modelled wire, anchor spans included), the wire and all pantographs in
+    coupled static equilibrium;
+    with a run-in distance before the analysis section (:func:`section_settings`) this is the
+    start the issue describes codes as using (a pantograph starting in static contact, EN 50318
+    leaving the length of the run-in to the user as long as the analysis section is clear of
+    the initial transient)."""
 
     def __post_init__(self) -> None:
         require_positive(self.time_step_s, "time_step_s")
@@ -62,6 +83,26 @@ class SimulationSettings:
         GeneralizedAlpha(self.spectral_radius)
         require_positive(self.element_length_m, "element_length_m")
         require_positive(self.contact_stiffness_n_m, "contact_stiffness_n_m")
+        require(
+            self.pantograph_start in ("enter_at_run_from", "all_on_wire"),
+            "pantograph_start",
+            f"must be 'enter_at_run_from' or 'all_on_wire', got {self.pantograph_start!r}",
+        )
+
+    def start_positions_m(self, line: Line, train: Train) -> FloatArray:
+        """Where each pantograph's contact point is at t = 0 (front to back): the leading one at
+        ``run_from_m``, the others behind it by their offsets."""
+        start, _ = self.run_window_m(line)
+        starts = start - np.asarray(train.pantograph_offsets_m)
+        if self.pantograph_start == "all_on_wire":
+            lo = -line.anchor_spans * line.span_length_m
+            require(
+                starts[-1] >= lo,
+                "run_from_m",
+                f"with pantograph_start='all_on_wire' the last pantograph starts {train.pantograph_offsets_m[-1]:g} m "
+                f"behind run_from_m, at {starts[-1]:g} m, which must lie on the modelled wire (>= {lo:g} m)",
+            )
+        return starts
 
     def run_window_m(self, line: Line) -> tuple[float, float]:
         start = 0.0 if self.run_from_m is None else float(self.run_from_m)
@@ -166,6 +207,49 @@ def _pantograph_static(train: Train, p: int, lam: float, head_height_m: float, k
     return u
 
 
+def _pantograph_equilibrium(
+    train: Train, p: int, wc: float, k_c: float, speed: float
+) -> tuple[float, FloatArray, float]:
+    """Pantograph p in static equilibrium against a fixed wire at height ``wc``.
+
+    Returns the contact force, the pantograph's DOFs and the constant force on its lowest mass
+    that sets its springs' reference (0 unless ``force_reference == "start"``). The default
+    conventions take the closed forms (:func:`_static_contact_force`, :func:`_pantograph_static`);
+    the others solve the chain's equilibrium K u = f + r e_N - lam e_0, with the contact law
+    lam = f0 + k_c (u_0 - wc) (the reference-state preload, see :mod:`models.pantograph`).
+    """
+    panto = train.pantographs[p]
+    if panto.default_conventions:
+        lam = _static_contact_force(train, p, wc, k_c, speed)
+        return lam, _pantograph_static(train, p, lam, wc + lam / k_c, k_c), 0.0
+    n = panto.n_masses
+    kp = panto.matrices()[2]
+    f0 = panto.static_force_n
+    f_up = panto.uplift_force_n(speed)
+    f = (f_up - f0) * panto.aero_fractions()
+    f[0] += f0
+    if panto.force_reference == "start":
+        # the contact force is the uplift force; unknowns u_1..u_(N-1) and r
+        lam = f_up
+        u0 = wc + (lam - f0) / k_c
+        a = np.zeros((n, n))
+        a[:, : n - 1] = kp[:, 1:]
+        a[-1, -1] = -1.0
+        rhs = f - kp[:, 0] * u0
+        rhs[0] -= lam
+        sol = np.linalg.solve(a, rhs)
+        return lam, np.concatenate([[u0], sol[:-1]]), float(sol[-1])
+    a = np.zeros((n + 1, n + 1))
+    a[:n, :n] = kp
+    a[0, n] = 1.0
+    a[n, 0] = -k_c
+    a[n, n] = 1.0
+    sol = np.linalg.solve(a, np.concatenate([f, [f0 - k_c * wc]]))
+    if sol[n] >= 0.0:
+        return float(sol[n]), np.asarray(sol[:n], dtype=np.float64), 0.0
+    return 0.0, np.asarray(np.linalg.lstsq(kp, f, rcond=None)[0], dtype=np.float64), 0.0  # off the wire
+
+
 @functools.lru_cache(maxsize=4)
 def cached_model(line: Line, element_length_m: float) -> CatenaryModel:
     """:func:`models.catenary.build_model`, kept for the next run on the same line in this process
@@ -199,7 +283,11 @@ def simulate(
     n_steps = int(np.ceil((run_to - run_from + offsets[-1]) / (speed * dt))) + 1
     time_s = np.arange(n_steps, dtype=np.float64) * dt
     positions = run_from + speed * time_s[None, :] - offsets[:, None]
-    on_wire = (positions >= run_from) & (positions <= run_to)
+    if settings.pantograph_start == "enter_at_run_from":
+        on_wire = (positions >= run_from) & (positions <= run_to)
+    else:  # each on the wire from its own start
+        settings.start_positions_m(line, train)
+        on_wire = positions <= run_to
     k_c = settings.contact_stiffness_n_m
     k_d = model.dropper_stiffness_n_m
     x = _initial_static(model, train, positions[:, 0], on_wire[:, 0], k_c)
@@ -293,6 +381,9 @@ class _Stepper:
             shape=(nf, nd),
         )
         s_mat = c_m * model.mass + c_c * model.damping + c_k * (model.stiffness + k_d * (a_mat @ a_mat.T))
+        self.c_dd = c_dd = model.dropper_damping_n_s_m
+        if c_dd != 0.0:  # the droppers' share of the Rayleigh term (Line.rayleigh_beta_on)
+            s_mat = s_mat + c_c * c_dd * (a_mat @ a_mat.T)
         self.band, kd = _upper_band(s_mat)
         if kd != BANDWIDTH:  # the compiled passes are written out for this band (and M's)
             raise RuntimeError(f"the effective matrix has half-bandwidth {kd}, the stepper handles {BANDWIDTH}")
@@ -334,6 +425,8 @@ class _Stepper:
         self.gamma_k = gamma_k = 1.0 / (c_k + c_c * br)
         q_coef = coef_m - gamma_k * (c_m + c_c * ar) * coef_k
         self.dash_coef = w - gamma_k * c_c * coef_k
+        # with dropper damping C_d = c_dd A A^T: S gains c_C C_d, the RHS C_d (w . [x, v, a]); both
+        # enter per dropper as c_dd A^T (dash_coef . [x, v, a]), the dashpots' form
         self.c_kd = -gamma_k * c_k * k_d
         dash_diag = dashpot.diagonal()
         self.dash_idx = np.flatnonzero(dash_diag).astype(np.int64)
@@ -366,6 +459,8 @@ class _Stepper:
         self.p_tvec = np.zeros((n_p, nm))
         self.p_s0 = np.zeros((n_p, nm))
         self.p_g = np.zeros(n_p)
+        self.p_inverse: list[FloatArray] = []
+        self.p_force: list[FloatArray] = []
         for i, panto in enumerate(train.pantographs):
             k = panto.n_masses
             mp, cp, kp = panto.matrices()
@@ -373,12 +468,23 @@ class _Stepper:
             for r in range(3):
                 self.p_tmat[i, :k, r * nm : r * nm + k] = sp_inv @ (mp * p_mass[r] + cp * w[r] + kp * p_stiff[r])
             f = np.zeros(k)
-            f[-1] += panto.uplift_force_n(self.speed) - panto.static_force_n
+            if panto.aero_location == "lowest_mass":
+                f[-1] += panto.uplift_force_n(self.speed) - panto.static_force_n
+            else:
+                f += (panto.uplift_force_n(self.speed) - panto.static_force_n) * panto.aero_fractions()
             f[0] += panto.static_force_n
             self.p_tvec[i, :k] = sp_inv @ f
+            self.p_inverse.append(sp_inv)
+            self.p_force.append(f)
             self.p_s0[i, :k] = sp_inv[:, 0]
             self.p_g[i] = sp_inv[0, 0]
         self.head_offset = np.array([p.static_force_n / self.k_c for p in train.pantographs])
+
+    def set_reference_force(self, p: int, force_n: float) -> None:
+        """The constant force on pantograph p's lowest mass that sets its springs' reference."""
+        f = self.p_force[p].copy()
+        f[-1] += force_n
+        self.p_tvec[p, : f.size] = self.p_inverse[p] @ f
 
     def inverse_columns(self, idx: IntArray, half_width: int = 128) -> tuple[int, FloatArray]:
         """Columns S^-1[:, idx] on a window of the band, exact to round-off: (window start, values).
@@ -532,24 +638,26 @@ class _Stepper:
         prev_row = np.full(n_p, -1, dtype=np.int64)
         prev_wts = np.zeros((n_p, 4))
 
+        def place(p: int, wc: float) -> float:
+            """Pantograph p at rest in static equilibrium against the wire at height wc."""
+            lam_s, u, ref = _pantograph_equilibrium(train, p, wc, k_c, self.speed)
+            p_state[p] = 0.0
+            p_state[p, 0, : train.pantographs[p].n_masses] = u
+            if train.pantographs[p].force_reference == "start":
+                self.set_reference_force(p, ref)
+            return lam_s
+
         def enter(p: int, n: int) -> None:
             """Pantograph p comes onto the wire at step n: static against the wire as it is."""
             row = int(rows[p, n])
             k = int(tab.k[row])
-            wc = float(free_w[p, n, :k] @ buf[(n - 1) % 2, 1][tab.idx[row, :k]])
-            lam_s = _static_contact_force(train, p, wc, k_c, self.speed)
-            p_state[p] = 0.0
-            p_state[p, 0, : train.pantographs[p].n_masses] = _pantograph_static(train, p, lam_s, wc + lam_s / k_c, k_c)
+            place(p, float(free_w[p, n, :k] @ buf[(n - 1) % 2, 1][tab.idx[row, :k]]))
 
         for p in range(n_p):
             if on_wire[p, 0]:
                 row = int(rows[p, 0])
                 k = int(tab.k[row])
-                wc = float(free_w[p, 0, :k] @ x0[tab.idx[row, :k]])
-                lam[p] = _static_contact_force(train, p, wc, k_c, self.speed)
-                p_state[p, 0, : train.pantographs[p].n_masses] = _pantograph_static(
-                    train, p, lam[p], wc + lam[p] / k_c, k_c
-                )
+                lam[p] = place(p, float(free_w[p, 0, :k] @ x0[tab.idx[row, :k]]))
                 prev_row[p] = row
                 prev_wts[p] = free_w[p, 0]
                 contact_force[p, 0] = lam[p]
@@ -571,7 +679,7 @@ class _Stepper:
                 self.v_upper, self.scale, self.m_upper, self.const, self.gamma_k,
                 combined, coupling, np.asarray(active_dofs, dtype=np.int64),
                 self.dash_idx, self.dash_val, self.dash_coef,
-                mw, cw, e0, -af * self.k_d, self.c_kd,
+                mw, cw, e0, -af * self.k_d, self.c_kd, self.c_dd,
                 self.g_mat, self.d_lo, self.d_hi, self.d_off, self.d_values,
                 rows, free_w, on_wire, tab.k, tab.idx, tab.lo, tab.hi, tab.off, tab.values, tab.dcols, tab.local,
                 self.p_tmat, self.p_tvec, self.p_s0, self.p_g, self.head_offset, self.update,
@@ -620,6 +728,28 @@ def _leading_block_coupling(band: FloatArray, x_rest: FloatArray) -> FloatArray:
             ok = (j < n) & (m - kd + r >= 0)
             coupling[m[ok], r] += band[r - s_, j[ok]] * x_rest[j[ok]]
     return coupling
+
+
+def section_settings(
+    section_m: tuple[float, float],
+    run_in_m: float,
+    run_out_m: float,
+    base: SimulationSettings | None = None,
+) -> SimulationSettings:
+    """Settings that start every pantograph on the wire in coupled static equilibrium at least
+    ``run_in_m`` before the analysis section (the leading one exactly, the others further back by
+    their offsets) and keep each in contact until ``run_out_m`` past its end
+    (``pantograph_start="all_on_wire"``; the other settings from ``base``)."""
+    start, end = section_m
+    require(end > start, "section_m", f"end must exceed start, got {section_m}")
+    require(bool(np.isfinite(run_in_m)) and run_in_m >= 0.0, "run_in_m", f"must be >= 0 m, got {run_in_m}")
+    require(bool(np.isfinite(run_out_m)) and run_out_m >= 0.0, "run_out_m", f"must be >= 0 m, got {run_out_m}")
+    return dataclasses.replace(
+        base or SimulationSettings(),
+        run_from_m=start - run_in_m,
+        run_to_m=end + run_out_m,
+        pantograph_start="all_on_wire",
+    )
 
 
 def quiet_front(
@@ -679,11 +809,11 @@ def _initial_static(
         new = np.empty_like(lam)
         for i, p in enumerate(active):
             idx, wts = model.contact_vector(float(positions[p]))
-            new[i] = _static_contact_force(train, int(p), float(wts @ x[idx]), k_c, train.speed_m_s)
+            new[i] = _pantograph_equilibrium(train, int(p), float(wts @ x[idx]), k_c, train.speed_m_s)[0]
         if np.max(np.abs(new - lam)) < 1e-9:
             break
         lam = new
     return x
 
 
-__all__ = ["CatenaryResult", "SimulationSettings", "cached_model", "quiet_front", "simulate"]
+__all__ = ["CatenaryResult", "SimulationSettings", "cached_model", "quiet_front", "section_settings", "simulate"]
