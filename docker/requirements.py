@@ -2,8 +2,9 @@
 
 ``python requirements.py pyproject.toml`` prints [project].dependencies; with ``--build`` it
 prints [build-system].requires; ``--extra NAME`` adds that optional-dependency group (the
-image carries ``dask``: ``distributed``, so the service can use a Dask cluster). Only these lines make the cached dependency layer's key, so a
-change elsewhere in pyproject.toml (version, tool settings) does not reinstall the dependencies.
+image carries ``dask``: ``distributed``, so the service can use a Dask cluster). Only these
+lines make the cached dependency layer's key, so a change elsewhere in pyproject.toml (version,
+tool settings) does not reinstall the dependencies.
 """
 
 import sys
