@@ -48,6 +48,7 @@ from .dynamics import CatenaryResult, SimulationSettings, cached_model, simulate
 from .en50318 import evaluate
 from .line import Line, require, require_finite, require_non_negative, require_positive
 from .pantograph import Train
+from .simulation import spans_section_m
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -319,13 +320,9 @@ def selected_droppers(a: Assessment) -> IntArray:
 
 
 def analysis_section_m(a: Assessment) -> tuple[float, float]:
-    span_m = a.line.span_length_m
-    if a.analysis_spans is None:
-        first = max(1, a.line.n_spans // 2)
-        spans = (first, min(a.line.n_spans, first + 1))
-    else:
-        spans = a.analysis_spans
-    return (spans[0] - 1) * span_m, spans[1] * span_m
+    """The contact-force statistics' section: ``a.analysis_spans``, default the middle two
+    (:func:`models.simulation.spans_section_m`)."""
+    return spans_section_m(a.line, a.analysis_spans)
 
 
 # --------------------------------------------------------------------------------------------
