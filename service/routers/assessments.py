@@ -8,8 +8,11 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, HTTPException, Query, Request, Response
 
+from models.line import Line
+from models.pantograph import Train
+
 from .. import exports, plots
-from ..convert import Assessment, LimitError, assessment_from_request, check_statics
+from ..convert import Assessment, LimitError, Loc, assessment_from_request, check_statics
 from ..deps import RunnerDep, SettingsDep, StoreDep
 from ..middleware import JsonRoute
 from ..pipeline import ARRAYS, load_arrays, load_table
@@ -47,10 +50,8 @@ EXAMPLES = {
 }
 
 
-def check_limits(a: Assessment, settings: Settings, one_train: bool = False) -> None:
-    """422 for requests beyond the service's size limits; ``one_train``: the request gave its
-    train as ``train`` (not as ``traffic.types``), which is where a speed error points."""
-    line = a.line
+def check_line_limits(line: Line, element_length_m: float, settings: Settings) -> None:
+    """422 for a line beyond the service's size limits (spans, droppers, elements)."""
     if line.n_spans > settings.max_spans:
         raise LimitError(
             ("line", "n_spans"),
@@ -63,13 +64,39 @@ def check_limits(a: Assessment, settings: Settings, one_train: bool = False) -> 
             f"{n_droppers} droppers exceed the limit of {settings.max_droppers} (DROPPERLIFE_MAX_DROPPERS)",
         )
     spans = line.n_spans + 2 * line.anchor_spans
-    elements = spans * math.ceil(line.span_length_m / a.settings.element_length_m)
+    elements = spans * math.ceil(line.span_length_m / element_length_m)
     if elements > settings.max_elements:
         raise LimitError(
             ("options", "element_length_m"),
-            f"{spans} spans of {line.span_length_m:g} m in elements of {a.settings.element_length_m:g} m make "
+            f"{spans} spans of {line.span_length_m:g} m in elements of {element_length_m:g} m make "
             f"{elements} elements, beyond the limit of {settings.max_elements} (DROPPERLIFE_MAX_ELEMENTS)",
         )
+
+
+def check_passage_limits(
+    line: Line, train: Train, slowest_m_s: float, time_step_s: float, loc: Loc, settings: Settings
+) -> None:
+    """422 for a passage (of ``train`` at ``slowest_m_s``; ``loc`` the train's field) longer than
+    the simulated time or the time steps the service allows."""
+    duration = (line.length_m + train.pantograph_offsets_m[-1]) / slowest_m_s
+    if duration > settings.max_simulated_s:
+        raise LimitError(
+            (*loc, "speed_kmh"),
+            f"a passage lasts up to {duration:.1f} s of simulated time, beyond the limit of "
+            f"{settings.max_simulated_s:g} s (DROPPERLIFE_MAX_SIMULATED_S)",
+        )
+    steps = duration / time_step_s
+    if steps > settings.max_time_steps:
+        raise LimitError(
+            ("options", "time_step_s"),
+            f"{steps:.0f} time steps exceed the limit of {settings.max_time_steps} (DROPPERLIFE_MAX_TIME_STEPS)",
+        )
+
+
+def check_limits(a: Assessment, settings: Settings, one_train: bool = False) -> None:
+    """422 for requests beyond the service's size limits; ``one_train``: the request gave its
+    train as ``train`` (not as ``traffic.types``), which is where a speed error points."""
+    check_line_limits(a.line, a.settings.element_length_m, settings)
     k = a.ensemble.members
     if k > settings.max_members:
         raise LimitError(
@@ -84,22 +111,10 @@ def check_limits(a: Assessment, settings: Settings, one_train: bool = False) -> 
             f"{settings.max_member_runs} (DROPPERLIFE_MAX_MEMBER_RUNS)",
         )
     for i, tt in enumerate(a.traffic):
-        loc: tuple[str | int, ...] = ("train",) if one_train else ("traffic", "types", i, "train")
+        loc: Loc = ("train",) if one_train else ("traffic", "types", i, "train")
         train = tt.train
         slowest = max(train.speed_m_s - 4.0 * tt.speed_scatter_m_s, 0.05 * train.speed_m_s)
-        duration = (line.length_m + train.pantograph_offsets_m[-1]) / slowest
-        if duration > settings.max_simulated_s:
-            raise LimitError(
-                (*loc, "speed_kmh"),
-                f"a passage lasts up to {duration:.1f} s of simulated time, beyond the limit of "
-                f"{settings.max_simulated_s:g} s (DROPPERLIFE_MAX_SIMULATED_S)",
-            )
-        steps = duration / a.settings.time_step_s
-        if steps > settings.max_time_steps:
-            raise LimitError(
-                ("options", "time_step_s"),
-                f"{steps:.0f} time steps exceed the limit of {settings.max_time_steps} (DROPPERLIFE_MAX_TIME_STEPS)",
-            )
+        check_passage_limits(a.line, train, slowest, a.settings.time_step_s, loc, settings)
 
 
 def status_of(job: JobRecord) -> AssessmentStatus:
