@@ -31,6 +31,9 @@ from .pantograph import Train
 
 Section = tuple[float, float]
 
+MIN_SECTION_M = 1.0
+"""Shortest analysis section [m] (at 500 km/h and a 5 ms step a sample every 0.7 m)."""
+
 
 def spans_section_m(line: Line, spans: tuple[int, int] | None = None) -> Section:
     """The section [start, end] m along the line covering spans ``first..last`` (1-based,
@@ -45,10 +48,16 @@ def spans_section_m(line: Line, spans: tuple[int, int] | None = None) -> Section
 
 def check_sections(line: Line, sections: Sequence[Section]) -> tuple[Section, ...]:
     """The sections as floats; ``ValueError("sections[i]: ...")`` for one that does not lie on
-    the line (0 to its length) or whose start is not before its end."""
+    the line (0 to its length), whose start is not before its end, or shorter than
+    ``MIN_SECTION_M``."""
     out = []
     for i, (start, end) in enumerate(sections):
         require(start < end, f"sections[{i}]", f"start must be before end, got [{start:g}, {end:g}] m")
+        require(
+            end - start >= MIN_SECTION_M,
+            f"sections[{i}]",
+            f"must be at least {MIN_SECTION_M:g} m long, got [{start:g}, {end:g}] m",
+        )
         require(
             0.0 <= start and end <= line.length_m,
             f"sections[{i}]",

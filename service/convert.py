@@ -30,6 +30,7 @@ from models.dynamics import SimulationSettings
 from models.line import Line, SteadyArm, Wire
 from models.pantograph import Pantograph, Train
 from models.presets import EN50318_LINE, EN50318_PANTOGRAPH, ILLUSTRATIVE_3MASS_PANTOGRAPH
+from models.simulation import check_sections, spans_section_m
 
 from .schemas import (
     AssessmentRequest,
@@ -37,6 +38,8 @@ from .schemas import (
     LineSpec,
     PantographSpec,
     SectionSpec,
+    SimulationRequest,
+    SimulationTrainSpec,
     TrainSpec,
 )
 
@@ -44,12 +47,14 @@ __all__ = [
     "Assessment",
     "FatigueSetup",
     "LimitError",
+    "Simulation",
     "SpecError",
     "assessment_from_request",
     "at",
     "check_statics",
     "fatigue_from_spec",
     "line_from_spec",
+    "simulation_from_request",
     "traffic_from_spec",
     "train_from_spec",
 ]
@@ -189,7 +194,7 @@ def pantograph_from_spec(spec: PantographSpec, i: int, train: Loc = ("train",)) 
         )
 
 
-def train_from_spec(spec: TrainSpec, prefix: Loc = ("train",)) -> Train:
+def train_from_spec(spec: SimulationTrainSpec, prefix: Loc = ("train",)) -> Train:
     pantographs = tuple(pantograph_from_spec(p, i, prefix) for i, p in enumerate(spec.pantographs))
 
     def rename(loc: Loc) -> Loc:
@@ -449,3 +454,38 @@ def _assessment_loc(loc: Loc) -> Loc:
     if loc and loc[0] == "traffic":
         return ("traffic", "types", *loc[1:])
     return loc
+
+
+# --- a simulation ---------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Simulation:
+    """The arguments of :func:`models.simulation.run_simulation` for a request."""
+
+    line: Line
+    train: Train
+    settings: SimulationSettings
+    sections_m: tuple[tuple[float, float], ...]
+
+
+def simulation_from_request(req: SimulationRequest) -> Simulation:
+    """The line, train, settings and sections of a simulation request (422s naming the field:
+    a section off the line or backwards, spans beyond the line, both sections_m and spans)."""
+    line = line_from_spec(req.line)
+    train = train_from_spec(req.train)
+    opts = req.options
+    with at(("options",), lambda loc: loc if loc else ()):
+        settings = SimulationSettings(time_step_s=opts.time_step_s, element_length_m=opts.element_length_m)
+    if opts.element_length_m > line.span_length_m:
+        raise SpecError(("options", "element_length_m"), "is longer than a span")
+    if opts.sections_m is not None and opts.analysis_spans is not None:
+        raise SpecError(("options", "analysis_spans"), "give either sections_m or analysis_spans, not both")
+    if opts.analysis_spans is not None:
+        with at(("options",), lambda loc: ("analysis_spans",)):
+            sections: tuple[tuple[float, float], ...] = (spans_section_m(line, opts.analysis_spans),)
+    else:
+        given = opts.sections_m or [spans_section_m(line)]
+        with at(("options",), lambda loc: ("sections_m", *loc[1:])):
+            sections = check_sections(line, given)
+    return Simulation(line=line, train=train, settings=settings, sections_m=sections)

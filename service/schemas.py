@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt
 
 import models.line as ml
 import models.pantograph as mp
@@ -139,7 +139,9 @@ class PantographSpec(Strict):
     position_m: float = Field(0.0, ge=0, description="Distance behind the leading pantograph [m]")
 
 
-class TrainSpec(Strict):
+class SimulationTrainSpec(Strict):
+    """A train run at one speed: its speed and raised pantographs."""
+
     speed_kmh: float = Field(gt=0, le=500, description="Timetable speed [km/h]")
     pantographs: list[PantographSpec] = Field(
         default_factory=lambda: [PantographSpec()],
@@ -147,6 +149,11 @@ class TrainSpec(Strict):
         max_length=8,
         description="Raised pantographs",
     )
+
+
+class TrainSpec(SimulationTrainSpec):
+    """A train of the traffic: its speed and pantographs, and how its passages scatter."""
+
     speed_sigma_kmh: float | None = Field(
         None,
         ge=0,
@@ -678,3 +685,148 @@ class StudyPage(BaseModel):
     items: list[StudyStatus] = Field(description="Jobs of this page, newest first")
     next_cursor: str | None = Field(description="Cursor of the next page; null on the last page")
     links: dict[str, str | None] = Field(description="next: the next page's URL (null on the last page)")
+
+
+# --- /v1/simulations ------------------------------------------------------------------------
+
+HistoryName = Literal["contact-force", "support-uplift", "dropper-force", "clamp-motion"]
+"""The histories of a simulation: contact force and position of every pantograph, contact-wire
+uplift at every support, force of every dropper, heights of every dropper's clamps."""
+
+MAX_SECTIONS = 20
+
+
+class SimulationOptions(Strict):
+    time_step_s: float = Field(1.0e-3, ge=1e-4, le=5e-3, description="Catenary time step [s]")
+    element_length_m: float = Field(0.5, ge=0.05, le=5.0, description="Catenary element length [m]")
+    sections_m: list[Annotated[tuple[StrictFloat, StrictFloat], Field(strict=False)]] | None = Field(
+        None,  # JSON arrays for the pairs; their items stay strict numbers
+        min_length=1,
+        max_length=MAX_SECTIONS,
+        description="Analysis sections of the EN 50318 statistics, [start, end] pairs along the line [m] "
+        "(0 <= start < end <= the line's length); not with analysis_spans. Default: the middle two spans",
+    )
+    analysis_spans: tuple[StrictInt, StrictInt] | None = Field(
+        None,
+        strict=False,
+        description="One analysis section given as its first and last span (1-based, inclusive); not with sections_m",
+    )
+    histories: bool = Field(
+        False,
+        description="Store every history (support uplift, dropper forces, clamp motions) for the histories "
+        "endpoints and arrays.npz; without, only the contact force is kept",
+    )
+    max_points: int = Field(
+        2000, ge=10, le=200_000, description="Default decimation of the JSON histories: points per series"
+    )
+
+
+EXAMPLE_SIMULATION: dict[str, Any] = {
+    "line": {"preset": "en50318-2002"},
+    "train": {"speed_kmh": 300, "pantographs": [{"model": "en50318-2002", "position_m": 0}]},
+    "options": {"time_step_s": 0.001, "analysis_spans": [5, 6], "histories": True},
+}
+
+EXAMPLE_SIMULATION_TWO: dict[str, Any] = {
+    "line": {"preset": "en50318-2002"},
+    "train": {
+        "speed_kmh": 280,
+        "pantographs": [{"model": "en50318-2002", "position_m": 0}, {"model": "en50318-2002", "position_m": 200}],
+    },
+    "options": {"sections_m": [[240, 360], [300, 420]]},
+}
+
+
+class SimulationRequest(Strict):
+    """The catenary-pantograph simulation alone: one train along one line, its EN 50318
+    contact-force statistics and, on request, its histories."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [EXAMPLE_SIMULATION]})
+
+    line: LineSpec = Field(default_factory=LineSpec)
+    train: SimulationTrainSpec
+    options: SimulationOptions = Field(default_factory=SimulationOptions)
+
+
+class SectionStatisticsOut(BaseModel):
+    pantograph: int = Field(description="Pantograph index, 0 = the leading one")
+    section_m: tuple[float, float] = Field(description="Analysis section along the line, start and end [m]")
+    mean_n: float = Field(description="Mean of the contact force, 20 Hz ideal low-pass filtered (EN 50318) [N]")
+    std_n: float = Field(description="Standard deviation of the filtered contact force [N]")
+    stat_max_n: float = Field(description="Statistical maximum, mean + 3 std [N]")
+    stat_min_n: float = Field(description="Statistical minimum, mean - 3 std [N]")
+    max_n: float = Field(description="Actual maximum of the filtered contact force [N]")
+    min_n: float = Field(description="Actual minimum of the filtered contact force [N]")
+    uplift_max_mm: float | None = Field(
+        description="Largest contact-wire uplift at a support in the section [mm]; null: no support in it"
+    )
+    contact_loss_pct: float = Field(description="Time without contact in the section [% of its passage]")
+
+
+class SimulationSummary(BaseModel):
+    statistics: list[SectionStatisticsOut] = Field(description="EN 50318 statistics per pantograph and section")
+    sections_m: list[tuple[float, float]] = Field(description="The analysis sections [m]")
+    speed_kmh: float = Field(description="Train speed [km/h]")
+    pantograph_positions_m: list[float] = Field(description="Each pantograph's distance behind the leading one [m]")
+    time_step_s: float = Field(description="Time step [s]")
+    element_length_m: float = Field(description="Element length [m]")
+    n_steps: int = Field(description="Time steps simulated (samples of every history)")
+    simulated_s: float = Field(description="Simulated time [s]")
+    n_supports: int = Field(description="Supports of the line (columns of support-uplift)")
+    n_droppers: int = Field(description="Droppers of the line (columns of dropper-force)")
+    histories: list[HistoryName] = Field(description="The histories stored (GET histories, arrays.npz)")
+    wall_s: dict[str, float] = Field(description="Wall time of the simulation's stages (build, static, dynamics) [s]")
+    executor: Literal["local", "dask"] = Field(description="Where the simulation ran: the job's worker or Dask")
+    warnings: list[str] = Field(description="What to keep in mind reading these figures")
+
+
+class SimulationStatus(BaseModel):
+    id: str = Field(description="Job id (the same request gives the same id)")
+    status: JobStatus = Field(description="queued, running, succeeded, failed or cancelled")
+    stage: Literal["catenary", "storing"] | None = Field(
+        None, description="Stage running now: catenary (the run and its statistics) or storing"
+    )
+    progress: float = Field(0.0, description="Progress of the current stage, 0..1")
+    created_at: float = Field(description="Submission time [s since 1970-01-01 UTC]")
+    started_at: float | None = Field(None, description="Start of the current or last run [s since 1970-01-01 UTC]")
+    finished_at: float | None = Field(None, description="End of the run [s since 1970-01-01 UTC]")
+    timings_s: dict[str, float] = Field(default_factory=dict, description="Wall time of each stage [s]")
+    summary: SimulationSummary | None = Field(
+        None, description="With status succeeded: the EN 50318 statistics per pantograph and section"
+    )
+    error: str | None = Field(None, description="With status failed: why, in a sentence")
+    links: dict[str, str] = Field(
+        default_factory=dict, description="URLs of this job and, when it succeeded, of its results"
+    )
+
+
+class SimulationPage(BaseModel):
+    """A page of simulations, newest first (without their summaries: GET the job for it)."""
+
+    items: list[SimulationStatus] = Field(description="Jobs of this page, newest first")
+    next_cursor: str | None = Field(description="Cursor of the next page; null on the last page")
+    links: dict[str, str | None] = Field(description="next: the next page's URL (null on the last page)")
+
+
+class SupportOut(BaseModel):
+    name: str = Field(description="Column suffix of the support: support_k, k from 0 at the line's start")
+    x_m: float = Field(description="Position along the line [m]")
+
+
+class DropperOut(BaseModel):
+    id: str = Field(description="'span-k': dropper k (1-based) of span `span`; the column suffix")
+    span: int = Field(description="Span of the dropper (1-based)")
+    x_m: float = Field(description="Position along the line [m]")
+
+
+class SimulationHistories(BaseModel):
+    """Histories as columns: the CSV's columns (units in their names), decimated."""
+
+    step: int = Field(description="Every step-th stored sample is given (1: full resolution)")
+    time_s: list[float] = Field(description="Time [s]")
+    histories: dict[str, dict[str, list[float | None]]] = Field(
+        description="Per history name, its columns (name with unit -> values); a contact force is null while "
+        "its pantograph is off the wire"
+    )
+    supports: list[SupportOut] = Field(description="The supports (columns of support-uplift)")
+    droppers: list[DropperOut] = Field(description="The droppers (columns of dropper-force and clamp-motion)")
