@@ -19,7 +19,7 @@ from . import __version__, openapi
 from .convert import SpecError
 from .metrics import Metrics
 from .middleware import RequestContext, body_too_large_message, error_body, internal_error, json_line
-from .routers import assessments, fatigue, health, presets, studies
+from .routers import assessments, fatigue, health, presets, simulations, studies
 from .runner import JobRunner
 from .settings import Settings, get_settings
 from .store import JobStore
@@ -29,6 +29,10 @@ log = logging.getLogger("dropperlife.http")
 TAGS = [
     {"name": "assessments", "description": "Dropper fatigue of a line under a train, run as jobs."},
     {"name": "studies", "description": "Every dropper's life against speed (and line variants), as jobs."},
+    {
+        "name": "simulations",
+        "description": "The catenary-pantograph simulation alone: EN 50318 statistics and histories, as jobs.",
+    },
     {"name": "fatigue", "description": "Damage and life from measured loads, answered at once."},
     {"name": "presets", "description": "Lines, pantographs and S-N curves the service knows."},
     {"name": "health", "description": "Liveness."},
@@ -162,6 +166,7 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
     openapi.install(app)
     app.include_router(assessments.router)
     app.include_router(studies.router)
+    app.include_router(simulations.router)
     app.include_router(fatigue.router)
     app.include_router(presets.router)
     app.include_router(health.router)

@@ -1,4 +1,4 @@
-"""Data exports of a finished assessment: CSV (units in every column name) and the stored NPZ.
+"""Data exports of a finished assessment or simulation: CSV (units in every column name), JSON columns.
 
 Pure functions from the stored table and arrays to text; the CSV columns are the JSON's field
 names (which carry their units), nested fields flattened with ``.`` (``life_years_ci95.low``,
@@ -73,3 +73,44 @@ def cycles_csv(arrays: Mapping[str, npt.NDArray[Any]], j: int, unit: str) -> str
         "count": arrays["cycle_counts"][lo:hi],
     }
     return to_csv(list(columns), zip(*(np.asarray(c, dtype=float).tolist() for c in columns.values()), strict=True))
+
+
+def _values(column: npt.NDArray[Any]) -> list[float | None]:
+    """A column as JSON/CSV numbers: NaN (a pantograph off the wire) is None."""
+    return [None if v != v else v for v in np.asarray(column, dtype=float).tolist()]
+
+
+def history_columns(arrays: Mapping[str, npt.NDArray[Any]], name: str) -> dict[str, npt.NDArray[Any]]:
+    """A simulation's history ``name`` as columns named with their unit and what they are of:
+    ``contact_force_n.pantograph_0``, ``uplift_m.support_3``, ``force_n.5-3``,
+    ``mw_height_m.5-3`` / ``cw_height_m.5-3`` (the clamps on the messenger and contact wire)."""
+    if name == "contact-force":
+        cols: dict[str, npt.NDArray[Any]] = {}
+        for p in range(arrays["contact_force_n"].shape[0]):
+            cols[f"position_m.pantograph_{p}"] = arrays["pantograph_position_m"][p]
+            cols[f"contact_force_n.pantograph_{p}"] = arrays["contact_force_n"][p]
+        return cols
+    if name == "support-uplift":
+        return {f"uplift_m.support_{k}": row for k, row in enumerate(arrays["support_uplift_m"])}
+    ids = [str(i) for i in arrays["dropper_id"]]
+    if name == "dropper-force":
+        return {f"force_n.{d}": row for d, row in zip(ids, arrays["dropper_force_n"], strict=True)}
+    if name == "clamp-motion":
+        cols = {}
+        for j, d in enumerate(ids):
+            cols[f"mw_height_m.{d}"] = arrays["mw_height_m"][j]
+            cols[f"cw_height_m.{d}"] = arrays["cw_height_m"][j]
+        return cols
+    raise KeyError(name)
+
+
+def history_json(arrays: Mapping[str, npt.NDArray[Any]], name: str, step: int = 1) -> dict[str, list[float | None]]:
+    """History ``name``'s columns as JSON arrays, every ``step``-th sample."""
+    return {k: _values(v[::step]) for k, v in history_columns(arrays, name).items()}
+
+
+def history_csv(arrays: Mapping[str, npt.NDArray[Any]], name: str) -> str:
+    """History ``name`` at full resolution: ``time_s`` and its columns (an empty field while a
+    pantograph is off the wire)."""
+    columns = {"time_s": arrays["time_s"], **history_columns(arrays, name)}
+    return to_csv(list(columns), zip(*(_values(c) for c in columns.values()), strict=True))

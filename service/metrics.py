@@ -17,7 +17,7 @@ from prometheus_client.registry import Collector
 
 from .store import JobStore
 
-KINDS = ("assessment", "study")
+KINDS = ("assessment", "study", "simulation")
 STATES = ("queued", "running", "succeeded", "failed", "cancelled")
 
 

@@ -38,9 +38,14 @@ RESULTS = {
     "exportDropperCycles",
     "cancelAssessment",
     "cancelStudy",
+    "cancelSimulation",
+    "getSimulationHistories",
+    "exportSimulationHistory",
+    "exportSimulationArrays",
+    "getSimulationPlot",
 }
-SUBMISSIONS = {"createAssessment", "createStudy"}
-PAGES = {"listAssessments", "listStudies"}
+SUBMISSIONS = {"createAssessment", "createStudy", "createSimulation"}
+PAGES = {"listAssessments", "listStudies", "listSimulations"}
 
 
 def error_codes(path: str, operation: dict[str, Any]) -> list[int]:

@@ -95,9 +95,13 @@ JobHandler = Callable[[JobStore, Any, Progress], dict[str, Any]]
 
 
 def _handlers() -> dict[str, Callable[..., dict[str, Any]]]:
-    from . import pipeline, studies
+    from . import pipeline, simulations, studies
 
-    return {"assessment": pipeline.run_assessment_job, "study": studies.run_study_job}
+    return {
+        "assessment": pipeline.run_assessment_job,
+        "study": studies.run_study_job,
+        "simulation": simulations.run_simulation_job,
+    }
 
 
 def failure_message(exc: Exception, stage: str) -> str:

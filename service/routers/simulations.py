@@ -1,0 +1,251 @@
+"""/v1/simulations: the catenary-pantograph simulation alone, as jobs: EN 50318 statistics per
+pantograph and section, histories as JSON, CSV and NPZ, the contact-force plot."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Body, HTTPException, Query, Request, Response
+
+from .. import exports, plots
+from ..convert import Simulation, check_statics, simulation_from_request
+from ..deps import RunnerDep, SettingsDep, StoreDep
+from ..middleware import JsonRoute
+from ..pipeline import ARRAYS, load_arrays
+from ..schemas import (
+    EXAMPLE_SIMULATION,
+    EXAMPLE_SIMULATION_TWO,
+    HistoryName,
+    SimulationHistories,
+    SimulationPage,
+    SimulationRequest,
+    SimulationStatus,
+)
+from ..security import CallerDep, ReadGuard
+from ..settings import Settings
+from ..simulations import stored_histories
+from ..store import JobRecord, JobStore
+from . import jobs
+from .assessments import (
+    CSV,
+    CSV_RESPONSE,
+    FINISHED,
+    Cursor,
+    Limit,
+    StatusFilter,
+    _download,
+    check_line_limits,
+    check_passage_limits,
+)
+
+router = APIRouter(prefix="/v1/simulations", tags=["simulations"], route_class=JsonRoute, dependencies=[ReadGuard])
+KIND = "simulation"
+
+EXAMPLES = {
+    "en50318-300": {
+        "summary": "EN 50318:2002 reference line at 300 km/h, spans 5-6, with histories",
+        "description": "The reference catenary and pantograph; the statistics over the reference section and "
+        "every history kept.",
+        "value": EXAMPLE_SIMULATION,
+    },
+    "two-pantographs": {
+        "summary": "Two pantographs 200 m apart at 280 km/h, two sections",
+        "description": "The trailing pantograph runs in the waves of the leading one; statistics of both over "
+        "two overlapping sections, no histories kept but the contact force.",
+        "value": EXAMPLE_SIMULATION_TWO,
+    },
+}
+
+
+def check_limits(sim: Simulation, settings: Settings) -> None:
+    """422 for a simulation beyond the service's size limits (spans, droppers, elements,
+    simulated time, time steps)."""
+    check_line_limits(sim.line, sim.settings.element_length_m, settings)
+    check_passage_limits(sim.line, sim.train, sim.train.speed_m_s, sim.settings.time_step_s, ("train",), settings)
+
+
+def status_of(job: JobRecord) -> SimulationStatus:
+    base = f"/v1/simulations/{job.id}"
+    links = {"self": base}
+    if job.status == "succeeded":
+        links.update(
+            histories=f"{base}/histories",
+            arrays=f"{base}/arrays.npz",
+            contact_force_plot=f"{base}/plots/contact-force.png",
+        )
+        for name in (job.summary or {}).get("histories", []):
+            links[f"{name.replace('-', '_')}_csv"] = f"{base}/histories/{name}.csv"
+    return SimulationStatus(**jobs.status_fields(job), summary=job.summary, links=links)
+
+
+@router.post(
+    "",
+    status_code=202,
+    operation_id="createSimulation",
+    summary="Submit a catenary-pantograph simulation (202 with the job; the same request again gives the same job)",
+    response_model=SimulationStatus,
+    responses={422: {"description": "Invalid or physically impossible spec, or beyond a size limit"}, 429: {}},
+)
+def create_simulation(
+    req: Annotated[SimulationRequest, Body(openapi_examples=EXAMPLES)],
+    response: Response,
+    store: StoreDep,
+    runner: RunnerDep,
+    settings: SettingsDep,
+    caller: CallerDep,
+) -> SimulationStatus:
+    sim = simulation_from_request(req)
+    check_limits(sim, settings)
+    check_statics(sim.line, sim.settings.element_length_m)  # statics: physically possible?
+    return status_of(jobs.submit(store, runner, settings, response, req, KIND, router.prefix, caller.name))
+
+
+@router.get(
+    "",
+    operation_id="listSimulations",
+    summary="Simulations, newest first, by pages (filter by status)",
+    response_model=SimulationPage,
+    responses={400: {"description": "A cursor this service did not give"}},
+)
+def list_simulations(
+    store: StoreDep, status: StatusFilter = None, limit: Limit = 50, cursor: Cursor = None
+) -> SimulationPage:
+    items, next_cursor = jobs.page(store, KIND, status, limit, cursor)
+    return SimulationPage(
+        items=[status_of(dataclasses.replace(j, summary=None)) for j in items],
+        next_cursor=next_cursor,
+        links={"next": jobs.next_link(router.prefix, status, limit, next_cursor)},
+    )
+
+
+def _done(store: JobStore, job_id: str) -> JobRecord:
+    return jobs.finished(store, job_id, KIND)
+
+
+@router.get(
+    "/{job_id}",
+    operation_id="getSimulation",
+    summary="Status, progress and the EN 50318 statistics per pantograph and section",
+    response_model=SimulationStatus,
+)
+def get_simulation(job_id: str, store: StoreDep, request: Request, response: Response) -> Any:
+    job = jobs.find(store, job_id, KIND)
+    if job.status in FINISHED and (not_modified := jobs.cached(request, response, job)) is not None:
+        return not_modified
+    return status_of(job)
+
+
+@router.delete(
+    "/{job_id}",
+    operation_id="cancelSimulation",
+    summary="Cancel a queued or running simulation; with purge=true remove a finished one and its files",
+    response_model=SimulationStatus | None,
+    responses={204: {"description": "Purged"}, 409: {"description": "Not cancellable, or not finished for a purge"}},
+)
+def cancel_simulation(
+    job_id: str,
+    store: StoreDep,
+    caller: CallerDep,
+    purge: Annotated[bool, Query(description="Remove the finished job and its result files")] = False,
+) -> Any:
+    if purge:
+        jobs.purge(store, job_id, KIND, caller)
+        return Response(status_code=204)
+    return status_of(jobs.cancel(store, job_id, KIND, caller))
+
+
+def _require(job: JobRecord, arrays: dict[str, Any], name: str) -> None:
+    if name not in stored_histories(list(arrays)):
+        raise HTTPException(
+            404,
+            detail=f"simulation {job.id} kept no {name} history: submit it with options.histories = true",
+        )
+
+
+@router.get(
+    "/{job_id}/histories",
+    operation_id="getSimulationHistories",
+    summary="Histories as JSON columns (units in their names), decimated to max_points per series",
+    response_model=SimulationHistories,
+)
+def get_histories(
+    job_id: str,
+    store: StoreDep,
+    request: Request,
+    response: Response,
+    name: Annotated[
+        list[HistoryName] | None, Query(description="Histories to give (default: every one the job kept)")
+    ] = None,
+    max_points: Annotated[
+        int | None,
+        Query(ge=10, le=200_000, description="Points per series (default: the request's options.max_points)"),
+    ] = None,
+) -> Any:
+    job = _done(store, job_id)
+    if (not_modified := jobs.cached(request, response, job)) is not None:
+        return not_modified
+    arrays = load_arrays(store.result_dir(job_id))
+    names = list(dict.fromkeys(name)) if name else stored_histories(list(arrays))
+    for n in names:
+        _require(job, arrays, n)
+    if max_points is None:
+        max_points = SimulationRequest.model_validate_json(job.request_json).options.max_points
+    n_samples = arrays["time_s"].size
+    step = max(1, -(-n_samples // max_points))
+    has_droppers = "dropper_id" in arrays
+    return SimulationHistories(
+        step=step,
+        time_s=arrays["time_s"][::step].tolist(),
+        histories={n: exports.history_json(arrays, n, step) for n in names},
+        supports=[{"name": f"support_{k}", "x_m": float(x)} for k, x in enumerate(arrays["support_x_m"])],
+        droppers=[
+            {"id": str(d), "span": int(s), "x_m": float(x)}
+            for d, s, x in zip(arrays["dropper_id"], arrays["dropper_span"], arrays["dropper_x_m"], strict=True)
+        ]
+        if has_droppers
+        else [],
+    )
+
+
+@router.get(
+    "/{job_id}/histories/{name}.csv",
+    operation_id="exportSimulationHistory",
+    summary="One history as CSV at full resolution: time_s and a column per pantograph, support or dropper",
+    response_class=Response,
+    responses=CSV_RESPONSE,
+)
+def export_history(job_id: str, name: HistoryName, store: StoreDep, request: Request) -> Response:
+    job = _done(store, job_id)
+    arrays = load_arrays(store.result_dir(job_id))
+    _require(job, arrays, name)
+    return _download(exports.history_csv(arrays, name), CSV, job, f"{name}.csv", request)
+
+
+@router.get(
+    "/{job_id}/arrays.npz",
+    operation_id="exportSimulationArrays",
+    summary="Every stored array of the simulation as NumPy NPZ (with histories: clamp velocities too)",
+    response_class=Response,
+    responses={200: {"content": {"application/octet-stream": {}}}},
+)
+def export_arrays(job_id: str, store: StoreDep, request: Request) -> Response:
+    job = _done(store, job_id)
+    data = (store.result_dir(job_id) / ARRAYS).read_bytes()
+    return _download(data, "application/octet-stream", job, "arrays.npz", request)
+
+
+@router.get(
+    "/{job_id}/plots/contact-force.png",
+    operation_id="getSimulationPlot",
+    summary="The contact force of every pantograph along the line (PNG)",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}}}},
+)
+def get_plot(job_id: str, store: StoreDep, request: Request) -> Response:
+    job = _done(store, job_id)
+    headers = jobs.cache_headers(job, "contact-force")
+    if jobs.client_has(request, headers["ETag"]):
+        return Response(status_code=304, headers=headers)
+    png = plots.contact_force(load_arrays(store.result_dir(job_id)))
+    return Response(content=png, media_type="image/png", headers=headers)

@@ -1,0 +1,147 @@
+"""The simulation job: :func:`models.simulation.run_simulation` alone (no droppers, no fatigue).
+
+The run happens in the job's worker (progress and cancellation between time steps), or, with
+``DROPPERLIFE_DASK_SCHEDULER`` set, as one task on the Dask cluster (the job then reports its
+progress as 0 until the task is back, and still stops on cancel or past its time limit). The
+result folder holds ``arrays.npz``: always the time, every pantograph's position and contact
+force and the supports' positions (float64); with ``options.histories`` also the supports'
+uplift, every dropper's id, span, position and FEM force, and its clamps' heights and velocities
+(float32). The summary (EN 50318 statistics per pantograph and section) is returned and kept in
+the job database.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from models.assessment import line_dropper_ids
+from models.simulation import SimulationResult, run_simulation
+
+from .convert import Simulation, simulation_from_request
+from .pipeline import ARRAYS, finite_or_none
+from .schemas import SimulationRequest
+
+CONTACT_ARRAYS = ("time_s", "pantograph_position_m", "contact_force_n", "support_x_m")
+"""Stored with every simulation (the contact-force history and plot)."""
+HISTORY_ARRAYS = (
+    "support_uplift_m",
+    "dropper_id",
+    "dropper_span",
+    "dropper_x_m",
+    "dropper_force_n",
+    "mw_height_m",
+    "mw_velocity_m_s",
+    "cw_height_m",
+    "cw_velocity_m_s",
+)
+"""Stored with ``options.histories``."""
+
+
+def stored_histories(arrays: dict[str, Any] | list[str]) -> list[str]:
+    """The history names the stored arrays hold."""
+    names = ["contact-force"]
+    if "support_uplift_m" in arrays:
+        names += ["support-uplift", "dropper-force", "clamp-motion"]
+    return names
+
+
+def arrays_of(sim: Simulation, result: SimulationResult, histories: bool) -> dict[str, npt.NDArray[Any]]:
+    cat = result.catenary
+    arrays: dict[str, npt.NDArray[Any]] = {
+        "time_s": cat.time_s,
+        "pantograph_position_m": cat.pantograph_position_m,
+        "contact_force_n": cat.contact_force_n,
+        "support_x_m": cat.support_x_m,
+    }
+    if histories:
+        ids = line_dropper_ids(sim.line)
+        assert len(ids) == cat.dropper_x_m.size
+        arrays |= {
+            "support_uplift_m": cat.support_uplift_m.astype(np.float32),
+            "dropper_id": np.asarray(ids, dtype=str),
+            "dropper_span": cat.dropper_span,
+            "dropper_x_m": cat.dropper_x_m,
+            "dropper_force_n": cat.dropper_force_n.astype(np.float32),
+            "mw_height_m": cat.mw_height_m.astype(np.float32),
+            "mw_velocity_m_s": cat.mw_velocity_m_s.astype(np.float32),
+            "cw_height_m": cat.cw_height_m.astype(np.float32),
+            "cw_velocity_m_s": cat.cw_velocity_m_s.astype(np.float32),
+        }
+    return arrays
+
+
+def statistics_rows(result: SimulationResult) -> list[dict[str, Any]]:
+    """The statistics table as JSON: an uplift with no support in the section is null."""
+    rows: list[dict[str, Any]] = result.table()
+    for row in rows:
+        row["uplift_max_mm"] = finite_or_none(row["uplift_max_mm"])
+    return rows
+
+
+def summary_of(sim: Simulation, result: SimulationResult, histories: bool, executor: str) -> dict[str, Any]:
+    cat = result.catenary
+    rows = statistics_rows(result)
+    warnings = []
+    for row in rows:
+        where = f"pantograph {row['pantograph']}, section {row['section_m'][0]:g}-{row['section_m'][1]:g} m"
+        if row["contact_loss_pct"] > 0:
+            warnings.append(f"{where}: contact loss {row['contact_loss_pct']:.2f} % of the time in the section")
+        if row["uplift_max_mm"] is None:
+            warnings.append(f"{where}: no support lies in the section, so it has no uplift (null)")
+    return {
+        "statistics": rows,
+        "sections_m": [list(s) for s in result.sections_m],
+        "speed_kmh": 3.6 * sim.train.speed_m_s,
+        "pantograph_positions_m": list(sim.train.pantograph_offsets_m),
+        "time_step_s": sim.settings.time_step_s,
+        "element_length_m": sim.settings.element_length_m,
+        "n_steps": int(cat.time_s.size),
+        "simulated_s": float(cat.time_s[-1]),
+        "n_supports": int(cat.support_x_m.size),
+        "n_droppers": int(cat.dropper_x_m.size),
+        "histories": stored_histories(["support_uplift_m"] if histories else []),
+        "wall_s": {k: round(v, 3) for k, v in cat.wall_s.items()},
+        "executor": executor,
+        "warnings": warnings,
+    }
+
+
+def save_arrays(arrays: dict[str, npt.NDArray[Any]], folder: Path) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / "arrays.tmp.npz"
+    np.savez(tmp, **arrays)  # type: ignore[arg-type]
+    tmp.replace(folder / ARRAYS)
+
+
+def run_simulation_job(store: Any, record: Any, progress: Any) -> dict[str, Any]:
+    """Worker entry for kind 'simulation': the run (here, or on Dask with
+    DROPPERLIFE_DASK_SCHEDULER), then the arrays stored; returns the summary."""
+    from .settings import get_settings
+    from .studies import DaskExecutor
+
+    settings = get_settings()
+    req = SimulationRequest.model_validate_json(record.request_json)
+    sim = simulation_from_request(req)
+    progress.report("catenary", 0.0)
+    if settings.dask_scheduler:
+        executor = DaskExecutor(settings.dask_scheduler, settings.dask_timeout_s)
+        try:
+            future = executor.submit(run_simulation, sim.line, sim.train, sim.settings, sim.sections_m)
+            result = executor.result(future, lambda: progress.report("catenary", 0.0))
+        except BaseException:
+            executor.close(abort=True)  # cancelled, past the time limit, the cluster lost
+            raise
+        executor.close()
+    else:
+        result = run_simulation(
+            sim.line, sim.train, sim.settings, sim.sections_m, progress=lambda f: progress.report("catenary", f)
+        )
+    progress.report("storing", 0.0)
+    histories = req.options.histories
+    save_arrays(arrays_of(sim, result, histories), store.result_dir(record.id))
+    progress.report("storing", 1.0)
+    return summary_of(sim, result, histories, "dask" if settings.dask_scheduler else "local")
