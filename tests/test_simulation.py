@@ -48,6 +48,7 @@ def test_every_pantograph_and_section_equals_simulate_plus_evaluate() -> None:
     ("sections", "message"),
     [
         ([(100.0, 100.0)], "sections[0]: start must be before end"),
+        ([(100.0, 100.5)], "sections[0]: must be at least 1 m long"),
         ([(0.0, 60.0), (200.0, 250.0)], "sections[1]: must lie on the line, 0 to 240 m"),
         ([(-1.0, 60.0)], "sections[0]: must lie on the line"),
         ([], "sections: at least one section"),
