@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from collections.abc import Sequence
 from typing import Any
 
 import matplotlib
@@ -20,8 +21,11 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
-def contact_force(arr: dict[str, npt.NDArray[Any]]) -> bytes:
+def contact_force(arr: dict[str, npt.NDArray[Any]], sections_m: Sequence[Sequence[float]] = ()) -> bytes:
+    """Every pantograph's contact force along the line; ``sections_m`` (analysis sections) shaded."""
     fig, ax = plt.subplots(figsize=(10, 3.6))
+    for i, (start, end) in enumerate(sections_m):
+        ax.axvspan(start, end, color="C1", alpha=0.08, lw=0, zorder=0, label="analysis section" if i == 0 else None)
     for p in range(arr["contact_force_n"].shape[0]):
         f = arr["contact_force_n"][p]
         x = arr["pantograph_position_m"][p]

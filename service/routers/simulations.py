@@ -238,7 +238,7 @@ def export_arrays(job_id: str, store: StoreDep, request: Request) -> Response:
 @router.get(
     "/{job_id}/plots/contact-force.png",
     operation_id="getSimulationPlot",
-    summary="The contact force of every pantograph along the line (PNG)",
+    summary="The contact force of every pantograph along the line, the analysis sections shaded (PNG)",
     response_class=Response,
     responses={200: {"content": {"image/png": {}}}},
 )
@@ -247,5 +247,5 @@ def get_plot(job_id: str, store: StoreDep, request: Request) -> Response:
     headers = jobs.cache_headers(job, "contact-force")
     if jobs.client_has(request, headers["ETag"]):
         return Response(status_code=304, headers=headers)
-    png = plots.contact_force(load_arrays(store.result_dir(job_id)))
+    png = plots.contact_force(load_arrays(store.result_dir(job_id)), (job.summary or {}).get("sections_m", ()))
     return Response(content=png, media_type="image/png", headers=headers)
