@@ -163,10 +163,18 @@ class PantographSpec(Strict):
     )
 
 
+MIN_SPEED_KMH = 1.0
+"""Below it no passage of a line fits any simulated-time limit (and a denormal speed is 0 m/s)."""
+
+
 class SimulationTrainSpec(Strict):
     """A train run at one speed: its speed and raised pantographs."""
 
-    speed_kmh: float = Field(gt=0, le=500, description="Timetable speed [km/h]")
+    speed_kmh: float = Field(
+        ge=MIN_SPEED_KMH,
+        le=500,
+        description="Timetable speed [km/h]; the passage must also fit DROPPERLIFE_MAX_SIMULATED_S",
+    )
     pantographs: list[PantographSpec] = Field(
         default_factory=lambda: [PantographSpec()],
         min_length=1,
@@ -282,8 +290,12 @@ class SectionSpec(Strict):
     )
 
 
+CurvePreset = Literal["illustrative-dropper-wire-stress-k5", "illustrative-dropper-load-k5"]
+"""The names of fatigue.PRESET_CURVES (a test keeps them equal)."""
+
+
 class FatigueSpec(Strict):
-    curve: str | CustomCurveSpec = Field(
+    curve: CurvePreset | CustomCurveSpec = Field(
         "illustrative-dropper-load-k5",
         description="S-N curve preset name (GET /v1/presets) or a custom curve",
     )
@@ -611,7 +623,7 @@ class FatigueRequest(Strict):
 
     model_config = ConfigDict(json_schema_extra={"oneOf": [present("force_n", "array"), present("cycles", "object")]})
 
-    force_n: list[float] | None = Field(None, description="Force history of one passage [N]")
+    force_n: list[float] | None = Field(None, min_length=1, description="Force history of one passage [N]")
     moment_nm: list[float] | None = Field(
         None,
         description="End-fitting moment history [N m], as many samples as force_n; only with a stress-based curve "
@@ -684,7 +696,7 @@ class StudyRequest(Strict):
 
     line: LineSpec = Field(default_factory=LineSpec)
     train: StudyTrainSpec = Field(default_factory=StudyTrainSpec)
-    speeds_kmh: list[Annotated[float, Field(gt=0, le=500)]] = Field(
+    speeds_kmh: list[Annotated[float, Field(ge=MIN_SPEED_KMH, le=500)]] = Field(
         min_length=1, max_length=16, description="Train speeds to study [km/h]"
     )
     variants: list[StudyVariant] | None = Field(None, max_length=8, description="Line variants besides the base")

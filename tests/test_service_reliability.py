@@ -463,3 +463,12 @@ def test_every_error_has_the_one_shape(tmp_path: Path) -> None:
         assert isinstance(detail, list) and detail, (status, detail)
         assert all(isinstance(d["loc"], list) and d["msg"] and d["type"] for d in detail), (status, detail)
     assert answers[429].headers["retry-after"] == "30" and answers[401].headers["www-authenticate"] == "ApiKey"
+
+
+def test_the_schemas_curve_names_are_the_presets() -> None:
+    from typing import get_args
+
+    from fatigue import PRESET_CURVES
+    from service.schemas import CurvePreset
+
+    assert set(get_args(CurvePreset)) == set(PRESET_CURVES)

@@ -211,7 +211,7 @@ BAD = [
         ["options", "analysis_spans"],
         "not both",
     ),
-    ({"train": {"speed_kmh": 0}}, ["body", "train", "speed_kmh"], "greater than 0"),
+    ({"train": {"speed_kmh": 0}}, ["body", "train", "speed_kmh"], "greater than or equal to 1"),
     ({"train": {"speed_kmh": 600}}, ["body", "train", "speed_kmh"], "less than or equal to 500"),
     ({"train": {"speed_kmh": "300"}}, ["body", "train", "speed_kmh"], "valid number"),
     ({"train": {"speed_kmh": 1}}, ["train", "speed_kmh"], "DROPPERLIFE_MAX_SIMULATED_S"),
