@@ -103,8 +103,8 @@ def wait_result(future: Any, waiting: Callable[[], None], pool: Any = None, poll
         try:
             return future.result(timeout=poll_s)
         except TimeoutError:
-            if future.done():  # the task itself raised TimeoutError
-                raise
+            if future.done():  # done meanwhile (or the task's own TimeoutError): its outcome, as it is
+                return future.result()
             wake_if_one_died(pool)
             waiting()
         except BrokenProcessPool as exc:

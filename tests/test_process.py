@@ -166,3 +166,32 @@ def test_a_killed_batch_process_fails_simulate_line_with_its_exit_code(batches) 
     assert proc.returncode == 2, out
     assert b"MemberDied: a dropper batch process died (exit code -9: killed, or out of memory)" in out, out
     assert not _gone_within(children, 10.0)
+
+
+def test_a_result_that_arrives_just_after_a_poll_times_out_is_returned() -> None:
+    """A Dask future can time out its wait and be done by the time it is asked: the wait gives
+    the result (it once raised the poll's TimeoutError, failing a study whose worker was killed)."""
+    from models._process import wait_result
+
+    class LateFuture:
+        def __init__(self) -> None:
+            self.calls = 0
+
+        def result(self, timeout: float | None = None) -> str:
+            self.calls += 1
+            if self.calls == 1:
+                raise TimeoutError("timed out after 0.5 s.")
+            return "the result"
+
+        def done(self) -> bool:
+            return self.calls >= 1
+
+    assert wait_result(LateFuture(), lambda: None) == "the result"
+
+    class OwnTimeout(LateFuture):
+        def result(self, timeout: float | None = None) -> str:
+            self.calls += 1
+            raise TimeoutError("the task's own")
+
+    with pytest.raises(TimeoutError, match="the task's own"):
+        wait_result(OwnTimeout(), lambda: None)
