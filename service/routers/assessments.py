@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Annotated, Any, Literal
 
@@ -24,14 +23,12 @@ from ..schemas import (
     AssessmentStatus,
     DropperDetail,
     DropperRow,
-    JobStatus,
 )
 from ..security import CallerDep, ReadGuard
 from ..settings import Settings
 from ..store import JobRecord, JobStore
 from . import jobs
 
-FINISHED = ("succeeded", "failed", "cancelled")
 router = APIRouter(prefix="/v1/assessments", tags=["assessments"], route_class=JsonRoute, dependencies=[ReadGuard])
 KIND = "assessment"
 
@@ -154,11 +151,6 @@ def create_assessment(
     return status_of(jobs.submit(store, runner, settings, response, req, KIND, router.prefix, caller.name))
 
 
-StatusFilter = Annotated[JobStatus | None, Query(description="Only jobs in this state")]
-Limit = Annotated[int, Query(ge=1, le=200, description="Jobs per page")]
-Cursor = Annotated[str | None, Query(description="next_cursor of the previous page")]
-
-
 @router.get(
     "",
     operation_id="listAssessments",
@@ -167,14 +159,9 @@ Cursor = Annotated[str | None, Query(description="next_cursor of the previous pa
     responses={400: {"description": "A cursor this service did not give"}},
 )
 def list_assessments(
-    store: StoreDep, status: StatusFilter = None, limit: Limit = 50, cursor: Cursor = None
+    store: StoreDep, status: jobs.StatusFilter = None, limit: jobs.Limit = 50, cursor: jobs.Cursor = None
 ) -> AssessmentPage:
-    items, next_cursor = jobs.page(store, KIND, status, limit, cursor)
-    return AssessmentPage(
-        items=[status_of(dataclasses.replace(j, summary=None)) for j in items],
-        next_cursor=next_cursor,
-        links={"next": jobs.next_link(router.prefix, status, limit, next_cursor)},
-    )
+    return AssessmentPage(**jobs.listing(store, KIND, status, limit, cursor, router.prefix, status_of))
 
 
 def _job(store: JobStore, job_id: str) -> JobRecord:
@@ -192,10 +179,7 @@ def _done(store: JobStore, job_id: str) -> JobRecord:
     response_model=AssessmentStatus,
 )
 def get_assessment(job_id: str, store: StoreDep, request: Request, response: Response) -> Any:
-    job = _job(store, job_id)
-    if job.status in FINISHED and (not_modified := jobs.cached(request, response, job)) is not None:
-        return not_modified
-    return status_of(job)
+    return jobs.status_or_not_modified(request, response, _job(store, job_id), status_of)
 
 
 @router.delete(
@@ -203,18 +187,10 @@ def get_assessment(job_id: str, store: StoreDep, request: Request, response: Res
     operation_id="cancelAssessment",
     summary="Cancel a queued or running assessment; with purge=true remove a finished one and its files",
     response_model=AssessmentStatus | None,
-    responses={204: {"description": "Purged"}, 409: {"description": "Not cancellable, or not finished for a purge"}},
+    responses=jobs.CANCEL_RESPONSES,
 )
-def cancel_assessment(
-    job_id: str,
-    store: StoreDep,
-    caller: CallerDep,
-    purge: Annotated[bool, Query(description="Remove the finished job and its result files")] = False,
-) -> Any:
-    if purge:
-        jobs.purge(store, job_id, KIND, caller)
-        return Response(status_code=204)
-    return status_of(jobs.cancel(store, job_id, KIND, caller))
+def cancel_assessment(job_id: str, store: StoreDep, caller: CallerDep, purge: jobs.Purge = False) -> Any:
+    return jobs.cancel_or_purge(store, job_id, KIND, caller, purge, status_of)
 
 
 @router.get(

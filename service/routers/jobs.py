@@ -1,19 +1,22 @@
-"""What the assessment and study routers share: submit with idempotency and the queue limit,
-find, require finished, cancel."""
+"""What the job routers (assessments, studies, simulations) share: submit with idempotency and
+the queue limit, find, require finished, list by pages, status with ETag, cancel and purge."""
 
 from __future__ import annotations
 
 import base64
 import binascii
+import dataclasses
 import hashlib
 import json
-from typing import Any
+from collections.abc import Callable
+from typing import Annotated, Any
 from urllib.parse import urlencode
 
-from fastapi import HTTPException, Request, Response
+from fastapi import HTTPException, Query, Request, Response
 from pydantic import BaseModel
 
 from ..runner import JobRunner
+from ..schemas import JobStatus
 from ..security import Caller, may_change
 from ..settings import Settings
 from ..store import JobRecord, JobStore, QueueFull
@@ -150,6 +153,54 @@ def cached(request: Request, response: Response, job: JobRecord) -> Response | N
         return Response(status_code=304, headers=headers)
     response.headers.update(headers)
     return None
+
+
+FINISHED = ("succeeded", "failed", "cancelled")
+StatusFilter = Annotated[JobStatus | None, Query(description="Only jobs in this state")]
+Limit = Annotated[int, Query(ge=1, le=200, description="Jobs per page")]
+Cursor = Annotated[str | None, Query(description="next_cursor of the previous page")]
+Purge = Annotated[bool, Query(description="Remove the finished job and its result files")]
+CANCEL_RESPONSES: dict[int | str, dict[str, Any]] = {
+    204: {"description": "Purged"},
+    409: {"description": "Not cancellable, or not finished for a purge"},
+}
+
+
+def listing(
+    store: JobStore,
+    kind: str,
+    status: str | None,
+    limit: int,
+    cursor: str | None,
+    base_path: str,
+    to_status: Callable[[JobRecord], Any],
+) -> dict[str, Any]:
+    """A page's fields (items without their summaries, next_cursor, links) for the page model."""
+    items, next_cursor = page(store, kind, status, limit, cursor)
+    return {
+        "items": [to_status(dataclasses.replace(j, summary=None)) for j in items],
+        "next_cursor": next_cursor,
+        "links": {"next": next_link(base_path, status, limit, next_cursor)},
+    }
+
+
+def status_or_not_modified(
+    request: Request, response: Response, job: JobRecord, to_status: Callable[[JobRecord], Any]
+) -> Any:
+    """A job's status; for a finished one with ETag, and 304 when the client has it."""
+    if job.status in FINISHED and (not_modified := cached(request, response, job)) is not None:
+        return not_modified
+    return to_status(job)
+
+
+def cancel_or_purge(
+    store: JobStore, job_id: str, kind: str, caller: Caller, remove: bool, to_status: Callable[[JobRecord], Any]
+) -> Any:
+    """DELETE: cancel (the status), or with ``remove`` (``?purge=true``) remove a finished job (204)."""
+    if remove:
+        purge(store, job_id, kind, caller)
+        return Response(status_code=204)
+    return to_status(cancel(store, job_id, kind, caller))
 
 
 def cancel(store: JobStore, job_id: str, kind: str, caller: Caller = ANYONE) -> JobRecord:

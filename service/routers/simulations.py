@@ -3,7 +3,6 @@ pantograph and section, histories as JSON, CSV and NPZ, the contact-force plot."
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, HTTPException, Query, Request, Response
@@ -30,10 +29,6 @@ from . import jobs
 from .assessments import (
     CSV,
     CSV_RESPONSE,
-    FINISHED,
-    Cursor,
-    Limit,
-    StatusFilter,
     _download,
     check_line_limits,
     check_passage_limits,
@@ -109,14 +104,9 @@ def create_simulation(
     responses={400: {"description": "A cursor this service did not give"}},
 )
 def list_simulations(
-    store: StoreDep, status: StatusFilter = None, limit: Limit = 50, cursor: Cursor = None
+    store: StoreDep, status: jobs.StatusFilter = None, limit: jobs.Limit = 50, cursor: jobs.Cursor = None
 ) -> SimulationPage:
-    items, next_cursor = jobs.page(store, KIND, status, limit, cursor)
-    return SimulationPage(
-        items=[status_of(dataclasses.replace(j, summary=None)) for j in items],
-        next_cursor=next_cursor,
-        links={"next": jobs.next_link(router.prefix, status, limit, next_cursor)},
-    )
+    return SimulationPage(**jobs.listing(store, KIND, status, limit, cursor, router.prefix, status_of))
 
 
 def _done(store: JobStore, job_id: str) -> JobRecord:
@@ -130,10 +120,7 @@ def _done(store: JobStore, job_id: str) -> JobRecord:
     response_model=SimulationStatus,
 )
 def get_simulation(job_id: str, store: StoreDep, request: Request, response: Response) -> Any:
-    job = jobs.find(store, job_id, KIND)
-    if job.status in FINISHED and (not_modified := jobs.cached(request, response, job)) is not None:
-        return not_modified
-    return status_of(job)
+    return jobs.status_or_not_modified(request, response, jobs.find(store, job_id, KIND), status_of)
 
 
 @router.delete(
@@ -141,18 +128,10 @@ def get_simulation(job_id: str, store: StoreDep, request: Request, response: Res
     operation_id="cancelSimulation",
     summary="Cancel a queued or running simulation; with purge=true remove a finished one and its files",
     response_model=SimulationStatus | None,
-    responses={204: {"description": "Purged"}, 409: {"description": "Not cancellable, or not finished for a purge"}},
+    responses=jobs.CANCEL_RESPONSES,
 )
-def cancel_simulation(
-    job_id: str,
-    store: StoreDep,
-    caller: CallerDep,
-    purge: Annotated[bool, Query(description="Remove the finished job and its result files")] = False,
-) -> Any:
-    if purge:
-        jobs.purge(store, job_id, KIND, caller)
-        return Response(status_code=204)
-    return status_of(jobs.cancel(store, job_id, KIND, caller))
+def cancel_simulation(job_id: str, store: StoreDep, caller: CallerDep, purge: jobs.Purge = False) -> Any:
+    return jobs.cancel_or_purge(store, job_id, KIND, caller, purge, status_of)
 
 
 def _require(job: JobRecord, arrays: dict[str, Any], name: str) -> None:

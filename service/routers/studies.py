@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Query, Request, Response
+from fastapi import APIRouter, Body, Request, Response
 
 from ..convert import SpecError, assessment_from_request, check_statics
 from ..deps import RunnerDep, SettingsDep, StoreDep
@@ -15,7 +14,7 @@ from ..security import CallerDep, ReadGuard
 from ..store import JobRecord, JobStore
 from ..studies import case_requests
 from . import jobs
-from .assessments import FINISHED, Cursor, Limit, StatusFilter, check_limits
+from .assessments import check_limits
 
 router = APIRouter(prefix="/v1/studies", tags=["studies"], route_class=JsonRoute, dependencies=[ReadGuard])
 KIND = "study"
@@ -72,21 +71,15 @@ def _job(store: JobStore, job_id: str) -> JobRecord:
     response_model=StudyPage,
     responses={400: {"description": "A cursor this service did not give"}},
 )
-def list_studies(store: StoreDep, status: StatusFilter = None, limit: Limit = 50, cursor: Cursor = None) -> StudyPage:
-    items, next_cursor = jobs.page(store, KIND, status, limit, cursor)
-    return StudyPage(
-        items=[_status(dataclasses.replace(j, summary=None)) for j in items],
-        next_cursor=next_cursor,
-        links={"next": jobs.next_link(router.prefix, status, limit, next_cursor)},
-    )
+def list_studies(
+    store: StoreDep, status: jobs.StatusFilter = None, limit: jobs.Limit = 50, cursor: jobs.Cursor = None
+) -> StudyPage:
+    return StudyPage(**jobs.listing(store, KIND, status, limit, cursor, router.prefix, _status))
 
 
 @router.get("/{job_id}", operation_id="getStudy", summary="Status and results of a study", response_model=StudyStatus)
 def get_study(job_id: str, store: StoreDep, request: Request, response: Response) -> Any:
-    job = _job(store, job_id)
-    if job.status in FINISHED and (not_modified := jobs.cached(request, response, job)) is not None:
-        return not_modified
-    return _status(job)
+    return jobs.status_or_not_modified(request, response, _job(store, job_id), _status)
 
 
 @router.delete(
@@ -94,18 +87,10 @@ def get_study(job_id: str, store: StoreDep, request: Request, response: Response
     operation_id="cancelStudy",
     summary="Cancel a queued or running study; with purge=true remove a finished one and its files",
     response_model=StudyStatus | None,
-    responses={204: {"description": "Purged"}, 409: {"description": "Not cancellable, or not finished for a purge"}},
+    responses=jobs.CANCEL_RESPONSES,
 )
-def cancel_study(
-    job_id: str,
-    store: StoreDep,
-    caller: CallerDep,
-    purge: Annotated[bool, Query(description="Remove the finished job and its result files")] = False,
-) -> Any:
-    if purge:
-        jobs.purge(store, job_id, KIND, caller)
-        return Response(status_code=204)
-    return _status(jobs.cancel(store, job_id, KIND, caller))
+def cancel_study(job_id: str, store: StoreDep, caller: CallerDep, purge: jobs.Purge = False) -> Any:
+    return jobs.cancel_or_purge(store, job_id, KIND, caller, purge, _status)
 
 
 @router.get(
