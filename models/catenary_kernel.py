@@ -358,6 +358,9 @@ def run_steps(
     record_idx: np.ndarray,
     rec_cols: np.ndarray,
     rec: np.ndarray,
+    rec_base: np.ndarray,
+    x_rec: np.ndarray,
+    v_rec: np.ndarray,
     contact_force: np.ndarray,
 ) -> None:
     """Steps n_start .. n_stop - 1; the state of step n is ``buf[n % 2]``.
@@ -377,8 +380,10 @@ def run_steps(
     Only the droppers whose clamps lie in the block [lo, hi) take part (those behind it keep their
     state, those ahead are at rest), so a step's work is that of the block, not of the line.
 
-    ``rec[n - n_start]`` receives the state (x, v) of the recorded DOFs ``record_idx[rec_cols]``
-    (the caller fills the others, which do not move during these steps).
+    The state (x, v) at step n of each recorded DOF ``record_idx[r]``, r in ``rec_cols``, goes to
+    ``x_rec[rec_base[r] + n]`` and ``v_rec[rec_base[r] + n]`` (the caller fills the others, which
+    do not move during these steps), through ``rec`` (at least (n_stop - n_start, 2,
+    rec_cols.size)), the chunk's buffer.
     """
     kd = v_upper.shape[0]  # the half-bandwidth: 5, or 6 with stitch wires
     n_rows = buf.shape[1]
@@ -390,6 +395,7 @@ def run_steps(
     j0 = 0 if lo == 0 else np.searchsorted(mw, lo)
     j1 = nd if hi == buf.shape[2] else np.searchsorted(mw, hi)
     nb = j1 - j0
+    n_live = rec_cols.size
     g_blk = g_mat[j0:j1, j0:j1]
     active = np.empty(n_p, dtype=np.int64)
     u_free = np.empty((n_p, nm))
@@ -561,7 +567,16 @@ def run_steps(
                     p_state[p, r, i] = (
                         update[r, 0] * un[i] + update[r, 1] * x0_ + update[r, 2] * v0_ + update[r, 3] * a0_
                     )
-        for r in rec_cols:
-            i = record_idx[r]
-            rec[n - n_start, 0, r] = nxt[1, i]
-            rec[n - n_start, 1, r] = nxt[2, i]
+        for q in range(n_live):  # step-major into the chunk buffer (contiguous)
+            i = record_idx[rec_cols[q]]
+            rec[n - n_start, 0, q] = nxt[1, i]
+            rec[n - n_start, 1, q] = nxt[2, i]
+    # then row by row into the record, eight rows at a time (each read of the buffer serves eight
+    # rows, each row is written in order)
+    for q0 in range(0, n_live, 8):
+        q1 = min(q0 + 8, n_live)
+        for n in range(n_start, n_stop):
+            for q in range(q0, q1):
+                o = rec_base[rec_cols[q]] + n
+                x_rec[o] = rec[n - n_start, 0, q]
+                v_rec[o] = rec[n - n_start, 1, q]

@@ -493,14 +493,9 @@ class _Stepper:
         for d in range(1, kd + 1):
             self.v_upper[d - 1, : nf - d] = factor[kd - d, d:] / diag[: nf - d]
         self.scale = 1.0 / diag**2
-        z, _ = lapack.dpbtrs(self.factor, a_mat.toarray())
-        self.g_mat = np.ascontiguousarray(z[mw] - z[cw])
-        windows = [_window(z[:, j]) for j in range(nd)]
-        self.d_lo = np.array([w[0] for w in windows], dtype=np.int64)
-        self.d_hi = np.array([w[1] for w in windows], dtype=np.int64)
-        self.d_off = start_offsets(self.d_hi - self.d_lo)
-        self.d_values = np.concatenate([z[lo:hi, j] for j, (lo, hi) in enumerate(windows)]) if nd else np.zeros(0)
         self.n_elements = model.mesh.n_nodes - 1
+        self.g_mat, self.d_lo, self.d_hi, self.d_values = self.dropper_columns(mw, cw)
+        self.d_off = start_offsets(self.d_hi - self.d_lo)
 
         line = model.line
         ar, br = line.rayleigh_alpha_1_s, line.rayleigh_beta_s
@@ -611,6 +606,32 @@ class _Stepper:
             if edge <= ROUND_OFF * peak or (lo == 0 and hi == n):
                 return lo, cols
             half_width *= 2
+
+    def dropper_columns(
+        self, mw: IntArray, cw: IntArray, batch: int = 16
+    ) -> tuple[FloatArray, IntArray, IntArray, FloatArray]:
+        """The droppers' S^-1 a_j (a_j = e_mw - e_cw) on the windows where they are above round-off,
+        and G = A^T S^-1 A (nd x nd): (G, window starts, window stops, the windows' values one
+        after the other). Solved in batches of neighbours on a window of the band
+        (:meth:`inverse_columns`), so the cost grows with the line, not with its square."""
+        nd = mw.size
+        g_mat = np.zeros((nd, nd))
+        d_lo, d_hi = np.zeros(nd, dtype=np.int64), np.zeros(nd, dtype=np.int64)
+        parts: list[FloatArray] = []
+        for start in range(0, nd, batch):
+            sel = np.arange(start, min(nd, start + batch))
+            dofs = np.unique(np.concatenate([mw[sel], cw[sel]]))
+            lo, cols = self.inverse_columns(dofs)
+            z = cols[:, np.searchsorted(dofs, mw[sel])] - cols[:, np.searchsorted(dofs, cw[sel])]
+            hi = lo + z.shape[0]
+            for target, sign in ((mw, 1.0), (cw, -1.0)):  # the droppers' clamps on the window
+                inside = np.flatnonzero((target >= lo) & (target < hi))
+                g_mat[np.ix_(inside, sel)] += sign * z[target[inside] - lo]
+            for c, j in enumerate(sel.tolist()):
+                wlo, whi = _window(z[:, c])
+                d_lo[j], d_hi[j] = lo + wlo, lo + whi
+                parts.append(z[wlo:whi, c])
+        return g_mat, d_lo, d_hi, np.concatenate(parts) if parts else np.zeros(0)
 
     def element_table(self, elements: IntArray, batch: int = 32) -> _PackedTable:
         """Contact data of the given contact-wire elements (S^-1 columns of their free DOFs on
@@ -834,7 +855,6 @@ class _Stepper:
         e = e0 + x0[mw] - x0[cw]
         slack_mask = e < 0
         record_idx = np.asarray(record_idx, dtype=np.int64)
-        chunk = np.empty((512, 2, record_idx.size))  # the kernel's record of one chunk of steps (step-major)
         contact_force = np.full((n_p, n_steps), np.nan)
         nm = max(p.n_masses for p in train.pantographs)
         p_state = np.zeros((n_p, 3, nm))
@@ -877,22 +897,25 @@ class _Stepper:
         record = _RecordLayout.of(record_idx, chunks, [self.block_dofs(b) for b in schedule], n_steps)
         initial = buf[0, 1:3][:, record_idx].copy()  # (x, v) at step 0
         x_rec, v_rec = np.empty(record.n_stored), np.empty(record.n_stored)
+        chunk = np.empty((512, 2, record_idx.size))  # the kernel's buffer for one chunk of steps
+        rec_base = record.offset - record.start  # step n of recorded DOF r: x_rec[rec_base[r] + n]
         at_start = record.start == 0  # stored from step 0 on
         x_rec[record.offset[at_start]] = initial[0, at_start]
         v_rec[record.offset[at_start]] = initial[1, at_start]
         whole = _Block(0, nf, self.v_upper, self.scale, self.m_upper, self.const, self.dash_idx, self.dash_val)
         block = whole
         nodes = (0, 0)  # the block's edge nodes; (0, n_elements): the whole line
+        active_w = active_dofs.copy()  # the stepped DOFs at each step, cut at the block's edge chunk by chunk
         for k_chunk, (n_a, n_b) in enumerate(chunks):
-            active_w = active_dofs
             if schedule[k_chunk] != nodes:
                 old_lo = block.lo
                 nodes = schedule[k_chunk]
                 block = whole if nodes == (0, self.n_elements) else self.window_block(nodes, x0)
                 self.freeze(buf, (n_a - 1) % 2, old_lo, block.lo)
             if block.hi < nf:  # cut: at the edge node's DOFs the rest beyond no longer pulls
-                active_w = np.minimum(active_dofs, block.hi)
-                active_w[active_w > block.hi - 4] = block.hi
+                seg = np.minimum(active_dofs[n_a:n_b], block.hi)
+                seg[seg > block.hi - 4] = block.hi
+                active_w[n_a:n_b] = seg
             live = np.flatnonzero(record.live[k_chunk])  # what the block can move; the rest does not
             for p in range(n_p):
                 if n_a in entries and entering[p, n_a - 1]:
@@ -910,11 +933,8 @@ class _Stepper:
                 tab.d_first, tab.d_count, tab.d_off, tab.d_values, tab.local,
                 self.p_tmat, self.p_tvec, self.p_s0, self.p_g, self.head_offset, self.update,
                 p_state, lam, prev_row, prev_wts,
-                af, gf, self.k_d, k_c, record_idx, live, chunk, contact_force,
+                af, gf, self.k_d, k_c, record_idx, live, chunk, rec_base, x_rec, v_rec, contact_force,
             )  # fmt: skip
-            dest = (record.offset[live] + (n_a - record.start[live]))[None, :] + np.arange(n_b - n_a)[:, None]
-            x_rec[dest] = chunk[: n_b - n_a, 0, live]
-            v_rec[dest] = chunk[: n_b - n_a, 1, live]
             if progress is not None:
                 progress(n_b / n_steps)
         final = buf[(n_steps - 1) % 2, 1:3][:, record_idx]  # frozen behind the block, or the last step

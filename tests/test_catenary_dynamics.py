@@ -209,6 +209,30 @@ def test_the_local_solution_satisfies_the_one_sided_laws_exactly(n_contacts: int
         assert np.all(e[d] < 0) and np.all(np.delete(e, d) >= 0)
 
 
+def test_the_dropper_columns_from_windows_of_the_band_equal_the_full_solve() -> None:
+    """S^-1 a_j and G = A^T S^-1 A solved on windows of the band (cost linear in the line) equal
+    the dense solve with the whole band's factor to round-off, on windows the same."""
+    from scipy.linalg import lapack
+
+    model = build_model(dataclasses.replace(EN50318_LINE, n_spans=6))
+    stepper = _Stepper(model, Train.single(80.0, EN50318_PANTOGRAPH), SimulationSettings())
+    mw, cw, nf = model.dropper_mw, model.dropper_cw, model.free.size
+    a_dense = np.zeros((nf, mw.size))
+    a_dense[mw, np.arange(mw.size)] = 1.0
+    a_dense[cw, np.arange(mw.size)] = -1.0
+    z, info = lapack.dpbtrs(stepper.factor, a_dense)
+    assert info == 0
+    g = z[mw] - z[cw]
+    np.testing.assert_allclose(stepper.g_mat, g, rtol=0, atol=1e-15 * np.abs(g).max())
+    np.testing.assert_allclose(stepper.g_mat, stepper.g_mat.T, rtol=0, atol=1e-15 * np.abs(g).max())
+    for j in range(mw.size):
+        lo, hi = int(stepper.d_lo[j]), int(stepper.d_hi[j])
+        peak = np.abs(z[:, j]).max()
+        assert np.abs(np.delete(z[:, j], np.arange(lo, hi))).max(initial=0.0) <= 1e-16 * peak
+        vals = stepper.d_values[stepper.d_off[j] : stepper.d_off[j] + hi - lo]
+        np.testing.assert_allclose(vals, z[lo:hi, j], rtol=0, atol=1e-15 * peak)
+
+
 def test_a_trailing_pantograph_does_not_disturb_the_leader_before_it_arrives() -> None:
     """Causality: until the second pantograph is on the wire the run equals the single one."""
     model = build_model(EN50318_LINE)
