@@ -178,20 +178,27 @@ def chain_drag(
 
 
 @njit(cache=True, error_model="numpy")
-def hermite(t: float, t0: float, h: float, y: np.ndarray, v: np.ndarray) -> float:
-    """Cubic Hermite interpolation of a record sampled every h from t0 (values y, slopes v)."""
-    nf = y.size
+def hermite(t: float, t0: float, h: float, y: np.ndarray, v: np.ndarray, first: int, n_samples: int) -> float:
+    """Cubic Hermite interpolation of a record of ``n_samples`` samples every h from t0 (values,
+    slopes), held constant outside it, given by its part from sample ``first`` on (y, v): the
+    part must hold the two samples around t (outside it, it is held at the part's end values,
+    as a guard)."""
     x = (t - t0) / h
     i = int(np.floor(x))
     if i < 0:
         i = 0
-    if i > nf - 2:
-        i = nf - 2
+    if i > n_samples - 2:
+        i = n_samples - 2
     s = x - i
     if s < 0.0:
         s = 0.0
     if s > 1.0:
         s = 1.0
+    i -= first
+    if i < 0:
+        i, s = 0, 0.0
+    if i > y.size - 2:
+        i, s = y.size - 2, 1.0
     s2, s3 = s * s, s * s * s
     return (
         (2 * s3 - 3 * s2 + 1) * y[i]
@@ -248,6 +255,8 @@ def run_line(
     u: np.ndarray,
     fem_t0: float,
     fem_h: float,
+    fem_first: int,
+    fem_n: int,
     top_y: np.ndarray,
     top_v: np.ndarray,
     bot_y: np.ndarray,
@@ -267,7 +276,8 @@ def run_line(
     """Step one chain whose end nodes follow a driving record (line mode), ``n_steps`` steps.
 
     The ends follow the record's heights (cubic Hermite in its heights and velocities at
-    t = start_s + k dt) on x = 0; with ``clamped`` they follow them plus the clamp correction
+    t = start_s + k dt; the arrays hold the record's samples from ``fem_first`` on, of
+    ``fem_n`` in all, at least over the run) on x = 0; with ``clamped`` they follow them plus the clamp correction
     delta of :class:`models.dropper.ClampCompliance` (leapfrog of m delta'' + Z delta' + k
     delta = -+(dP - dF_ref), the dashpot on the lagged velocity like the chain's), F_ref the
     record's own spring force fem_k max(y_top - y_bottom - length, 0).
@@ -308,8 +318,8 @@ def run_line(
     c_k = np.zeros(2)
     c_z = np.zeros(2)
     if clamped:
-        ref0 = fem_k * max(hermite(start_s, fem_t0, fem_h, top_y, top_v)
-                           - hermite(start_s, fem_t0, fem_h, bot_y, bot_v) - length, 0.0)  # fmt: skip
+        ref0 = fem_k * max(hermite(start_s, fem_t0, fem_h, top_y, top_v, fem_first, fem_n)
+                           - hermite(start_s, fem_t0, fem_h, bot_y, bot_v, fem_first, fem_n) - length, 0.0)  # fmt: skip
         pull_offset[0] = -fy[1] - ref0
         pull_offset[1] = -fy[n] - ref0
         for e in range(2):
@@ -327,8 +337,8 @@ def run_line(
             zx[i] += ux[i]
             zy[i] += uy[i]
         t = start_s + (k + 1) * dt
-        r_top = hermite(t, fem_t0, fem_h, top_y, top_v)
-        r_bot = hermite(t, fem_t0, fem_h, bot_y, bot_v)
+        r_top = hermite(t, fem_t0, fem_h, top_y, top_v, fem_first, fem_n)
+        r_bot = hermite(t, fem_t0, fem_h, bot_y, bot_v, fem_first, fem_n)
         y_top, y_bot = r_top, r_bot
         if clamped:
             y_top += delta[0]

@@ -275,17 +275,23 @@ def _simulate_one(
     n_steps = max(round((end - start) / dt), 1)
     k_out, n_out, k_lat, n_lat = output_layout(dt, n_steps, settings)
     n_steps = (n_out - 1) * k_out
-    t0, h = float(cat.time_s[0]), cat.time_step_s
-    top_y, top_v = cat.mw_height_m[j], cat.mw_velocity_m_s[j]
-    bot_y, bot_v = cat.cw_height_m[j], cat.cw_velocity_m_s[j]
-    z = chain.equilibrium(1j * hermite(start, t0, h, top_y, top_v), 1j * hermite(start, t0, h, bot_y, bot_v))[0]
+    t0, h, n_fem = float(cat.time_s[0]), cat.time_step_s, cat.time_s.size
+    # the record's samples around the run only [first, last): the run reads no others
+    first = min(max(int(np.floor((start - t0) / h)) - 2, 0), max(n_fem - 2, 0))
+    last = max(min(int(np.floor((start + n_steps * dt - t0) / h)) + 3, n_fem), first + 2)
+    top_y, top_v = cat.mw_height_m.row(j, first, last), cat.mw_velocity_m_s.row(j, first, last)
+    bot_y, bot_v = cat.cw_height_m.row(j, first, last), cat.cw_velocity_m_s.row(j, first, last)
+    rec = (first, n_fem)
+    z = chain.equilibrium(
+        1j * hermite(start, t0, h, top_y, top_v, *rec), 1j * hermite(start, t0, h, bot_y, bot_v, *rec)
+    )[0]
     # the ends may already move: start every node with the velocity that interpolates the two
     # ends' along the chain (a rigid-like motion), not at rest, to avoid a spurious jerk
     x = (start - t0) / h
-    i = min(max(int(np.floor(x)), 0), top_y.size - 2)
+    i = min(max(int(np.floor(x)), 0), n_fem - 2)
     s = min(max(x - i, 0.0), 1.0)
-    v_top = top_v[i] * (1 - s) + top_v[i + 1] * s
-    v_bot = bot_v[i] * (1 - s) + bot_v[i + 1] * s
+    v_top = top_v[i - first] * (1 - s) + top_v[i + 1 - first] * s
+    v_bot = bot_v[i - first] * (1 - s) + bot_v[i + 1 - first] * s
     frac = np.linspace(0.0, 1.0, chain.n + 1)
     u = (1j * (v_top * (1.0 - frac) + v_bot * frac)).astype(np.complex128) * dt
     if sideways_m is not None:
@@ -302,7 +308,7 @@ def _simulate_one(
     c = clamps if clamps is not None else ClampCompliance(np.zeros((2, 1)), np.ones((2, 1)), np.zeros((2, 1)))
     run_line(
         n_steps, dt, k_out, k_lat, *KernelParameters.of(chain, 0, dt).args(), z, u,
-        t0, h, top_y, top_v, bot_y, bot_v, start,
+        t0, h, first, n_fem, top_y, top_v, bot_y, bot_v, start,
         clamps is not None, c.stiffness_n_m[:, 0].copy(), c.impedance_n_s_m[:, 0].copy(), c.mass_kg[:, 0].copy(),
         fem_stiffness_n_m, length, values, extremes, heights, lateral,
     )  # fmt: skip

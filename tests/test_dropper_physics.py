@@ -244,3 +244,22 @@ def test_incremental_hinge_angles_stay_within_round_off_of_atan2() -> None:
     fresh = chain.segment_state(ker.z)["turn_rad"]
     assert np.abs(fresh).max() > 0.05  # it did bend
     np.testing.assert_allclose(ker.angles_rad(), fresh, rtol=0, atol=1e-13)
+
+
+def test_the_record_interpolated_from_its_part_around_the_run_is_the_whole_records() -> None:
+    """The line-mode chain reads only the samples of the catenary record around its own window:
+    cubic Hermite on that part equals it on the whole record bit for bit, inside and (held
+    constant) past the record's ends; outside the part it is clamped to the part's ends."""
+    from models.dropper_kernel import hermite
+
+    rng = np.random.default_rng(5)
+    n, h, t0 = 400, 1e-3, 0.25
+    y, v = rng.normal(size=n), rng.normal(size=n)
+    first, last = 120, 260
+    for t in np.concatenate([rng.uniform(t0 + first * h, t0 + (last - 1) * h, 200), [t0 + first * h]]):
+        assert hermite(t, t0, h, y[first:last], v[first:last], first, n) == hermite(t, t0, h, y, v, 0, n)
+    for t, part in ((t0 - 0.1, (0, 50)), (t0 + n * h + 0.1, (n - 50, n))):
+        a, b = part
+        assert hermite(t, t0, h, y[a:b], v[a:b], a, n) == hermite(t, t0, h, y, v, 0, n)
+    assert hermite(t0 + 300 * h, t0, h, y[first:last], v[first:last], first, n) == y[last - 1]
+    assert hermite(t0 + 100 * h, t0, h, y[first:last], v[first:last], first, n) == y[first]
