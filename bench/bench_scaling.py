@@ -51,19 +51,24 @@ def one(spans: int, mode: str) -> dict[str, float]:
         )
 
     run_member(assessment(3), 0, 0)  # the compiled kernels loaded (not timed)
-    marks: dict[str, float] = {}
+    spent = {"catenary": 0.0, "droppers": 0.0, "fatigue": 0.0}
+    now = {"stage": "catenary", "since": 0.0}
 
     def report(stage: str, fraction: float) -> None:
-        marks.setdefault(stage, time.perf_counter())
+        """Time to each stage (the droppers are simulated and counted in groups, in turn)."""
+        t = time.perf_counter()
+        spent[str(now["stage"])] += t - float(now["since"])
+        now["stage"], now["since"] = stage, t
 
-    t0 = time.perf_counter()
+    t0 = now["since"] = time.perf_counter()
     run_member(assessment(spans), 0, 0, report=report)
+    report("end", 1.0)
     t1 = time.perf_counter()
     return {
         "spans": spans,
-        "catenary_s": marks["droppers"] - t0,
-        "droppers_s": marks["fatigue"] - marks["droppers"],
-        "fatigue_s": t1 - marks["fatigue"],
+        "catenary_s": spent["catenary"],
+        "droppers_s": spent["droppers"],
+        "fatigue_s": spent["fatigue"],
         "wall_s": t1 - t0,
         "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }

@@ -39,11 +39,11 @@ import numpy as np
 import numpy.typing as npt
 
 from fatigue import MeanStressCorrection, Section, SNCurve, assess_history
-from fatigue.assessment import MAX_TRAINS_PER_DAY
+from fatigue.assessment import MAX_TRAINS_PER_DAY, FatigueAssessment
 from fatigue.ensemble import EnsembleLives, RemainingLife, ensemble_lives, remaining_life
 
 from ._process import limit_blas_threads, stop_pool, submit_all, wait_result
-from .dropper import ChainSettings
+from .dropper import ChainSettings, DropperResult
 from .dropper_line import (
     AMBIENT_SIDEWAYS_M,
     LINE_SETTINGS,
@@ -68,6 +68,11 @@ from .simulation import spans_section_m
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 Report = Callable[[str, float], None]
+
+DROPPER_GROUP = 32
+"""Droppers a passage simulates and counts together (:func:`run_member`): their multibody
+histories are dropped once counted, so a passage never holds every dropper's at once. A
+dropper's result is the same in any group, bit for bit (:func:`models.dropper_line.simulate_line`)."""
 
 DEFAULT_SPEED_SIGMA_M_S = 2.0 / 3.6
 """Scatter of the actual speed around the timetable speed: sigma 2 km/h (at most 10 % of the
@@ -445,17 +450,7 @@ def run_member(
         stepping = dataclasses.replace(stepping, window_behind_m=behind, window_ahead_m=ahead)
     cat = simulate(a.line, draws.train, stepping, progress=lambda f: quiet("catenary", f))
     idx = selected_droppers(a)
-    quiet("droppers", 0.0)
     settings: ChainSettings = dataclasses.replace(LINE_SETTINGS, n_segments=a.dropper_segments)
-    mb = simulate_line(
-        cat,
-        droppers=idx,
-        settings=settings,
-        clamps=a.line,
-        sideways_m=draws.ambient_m[idx],
-        progress=lambda f: quiet("droppers", f),
-    )
-    quiet("fatigue", 0.0)
     fat = a.fatigue
     n = idx.size
     damage = np.zeros((n, 2))
@@ -463,39 +458,29 @@ def run_member(
     cycles: list[tuple[FloatArray, FloatArray, FloatArray]] = []
     ends: list[str] = []
     slack = np.zeros(n)
-    for j, d in enumerate(idx):
-        per_end = {}
-        forces = []
-        first, stop = multibody_steps(mb, cat, j)
-        fem_first, fem_stop = cat.dropper_force_n.moving_steps(int(d))
-        steps = slice(min(first, fem_first), max(stop, fem_stop))
-        for e, end in enumerate(("top", "bottom")):
-            history = spliced_history(mb, cat, j, f"{end}_force", steps)
-            forces.append(history)
-            moment = spliced_history(mb, cat, j, f"{end}_moment", steps) if fat.use_moments else None
-            moving = moving_part(history, moment)
-            res = assess_history(
-                history[moving],
-                None if moment is None else moment[moving],
-                curve=fat.curve,
-                section=fat.section,
-                mean_stress=fat.mean_stress,
-                residue="repeat",
-                safety_factor_load=fat.safety_factor_load,
-                safety_factor_life=fat.safety_factor_life,
-            )
-            damage[j, e] = res.damage_per_passage
-            per_end[end] = res
-        both = np.concatenate(forces)
-        fem = cat.dropper_force_n.row(int(d))
-        extremes[j] = (both.max(), both.min(), fem.max(), fem.min())
-        slack[j] = np.count_nonzero(fem <= 0.0) * cat.time_step_s
-        if keep_histories:
-            end = max(per_end, key=lambda k: per_end[k].damage_per_passage)
-            c = per_end[end].cycles
-            cycles.append((c.ranges, c.means, c.counts))
-            ends.append(end)
-        quiet("fatigue", (j + 1) / n)
+    group = max(n, 1) if keep_histories else DROPPER_GROUP
+    for g0 in range(0, n, group):
+        sel = idx[g0 : g0 + group]
+        quiet("droppers", g0 / n)
+        mb = simulate_line(
+            cat,
+            droppers=sel,
+            settings=settings,
+            clamps=a.line,
+            sideways_m=draws.ambient_m[sel],
+            progress=functools.partial(_group_progress, quiet, g0, sel.size, n),
+        )
+        quiet("fatigue", g0 / n)
+        for k, d in enumerate(sel):
+            j = g0 + k
+            per_end, extremes[j], slack[j] = dropper_fatigue(fat, cat, mb, k, int(d))
+            damage[j] = [per_end[end].damage_per_passage for end in ("top", "bottom")]
+            if keep_histories:
+                end = max(per_end, key=lambda e: per_end[e].damage_per_passage)
+                c = per_end[end].cycles
+                cycles.append((c.ranges, c.means, c.counts))
+                ends.append(end)
+            quiet("fatigue", (j + 1) / n)
     section = analysis_section_m(a)
     contact = [
         {"pantograph": p, **evaluate(cat, section, pantograph=p, force_filter=a.contact_force_filter).as_dict()}
@@ -516,6 +501,43 @@ def run_member(
         contact=contact,
         histories=passage_arrays(cat, mb, idx, cycles, ends) if keep_histories else None,
     )
+
+
+def _group_progress(report: Report, first: int, size: int, total: int, fraction: float) -> None:
+    """The droppers' progress over the passage, from a group's of ``size`` from ``first`` on."""
+    report("droppers", (first + fraction * size) / total)
+
+
+def dropper_fatigue(
+    fat: FatigueSetup, cat: CatenaryResult, mb: DropperResult, k: int, d: int
+) -> tuple[dict[str, FatigueAssessment], FloatArray, float]:
+    """Dropper k of ``mb`` (dropper d of the line): the fatigue of each end ("top", "bottom") from
+    its spliced load history, its (max, min, FEM max, FEM min) force [N] and its slack time in the
+    FEM [s]."""
+    first, stop = multibody_steps(mb, cat, k)
+    fem_first, fem_stop = cat.dropper_force_n.moving_steps(d)
+    steps = slice(min(first, fem_first), max(stop, fem_stop))
+    per_end: dict[str, FatigueAssessment] = {}
+    forces = []
+    for end in ("top", "bottom"):
+        history = spliced_history(mb, cat, k, f"{end}_force", steps)
+        forces.append(history)
+        moment = spliced_history(mb, cat, k, f"{end}_moment", steps) if fat.use_moments else None
+        moving = moving_part(history, moment)
+        per_end[end] = assess_history(
+            history[moving],
+            None if moment is None else moment[moving],
+            curve=fat.curve,
+            section=fat.section,
+            mean_stress=fat.mean_stress,
+            residue="repeat",
+            safety_factor_load=fat.safety_factor_load,
+            safety_factor_life=fat.safety_factor_life,
+        )
+    both = np.concatenate(forces)
+    fem = cat.dropper_force_n.row(d)
+    extremes = np.array([both.max(), both.min(), fem.max(), fem.min()])
+    return per_end, extremes, float(np.count_nonzero(fem <= 0.0) * cat.time_step_s)
 
 
 def moving_part(*histories: FloatArray | None) -> slice:

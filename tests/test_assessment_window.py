@@ -89,3 +89,18 @@ def test_the_option_reaches_the_assessment_and_a_stitched_line_is_422_under_it()
     with pytest.raises(SpecError) as err:
         assessment_from_request(AssessmentRequest.model_validate(body))
     assert err.value.loc == ("options", "stepping_window")
+
+
+def test_a_passage_counts_its_droppers_in_groups_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """run_member simulates and counts the droppers DROPPER_GROUP at a time (their histories are
+    dropped once counted); the member is the same as with all of them in one group, bit for bit."""
+    a = _assessment(3, False)
+    whole = run_member(a, 0, 1, keep_histories=True)  # one group: the histories are kept
+    monkeypatch.setattr(assessment_module, "DROPPER_GROUP", 4)
+    stages: list[str] = []
+    grouped = run_member(a, 0, 1, report=lambda stage, fraction: stages.append(stage))
+    assert grouped.damage.size == whole.damage.size > 2 * 4 * 2
+    for name in ("damage", "max_force_n", "min_force_n", "fem_max_force_n", "fem_min_force_n", "slack_time_s"):
+        np.testing.assert_array_equal(getattr(grouped, name), getattr(whole, name), err_msg=name)
+    switches = [s for i, s in enumerate(stages) if i == 0 or s != stages[i - 1]]
+    assert switches[:5] == ["catenary", "droppers", "fatigue", "droppers", "fatigue"]
