@@ -271,6 +271,16 @@ ROUND_OFF = 1e-17
 """Relative size below which a column entry of S^-1 is dropped (below double round-off)."""
 
 
+def _dropper_force(k_d: float, x_mw: FloatArray, x_cw: FloatArray, rest_m: FloatArray) -> FloatArray:
+    """k_d max(x_mw + e0 - x_cw, 0): a dropper's spring force from its clamps' displacements
+    (computed in place: one array the size of the record, not four)."""
+    out = x_mw + rest_m
+    out -= x_cw
+    np.maximum(out, 0.0, out=out)
+    out *= k_d
+    return out
+
+
 def _window(column: FloatArray) -> tuple[int, int]:
     """Smallest index range holding every entry above ROUND_OFF times the column's peak."""
     big = np.flatnonzero(np.abs(column) > ROUND_OFF * np.abs(column).max())
@@ -402,7 +412,7 @@ def simulate(
     parts = (np.arange(nd), np.arange(nd, 2 * nd), np.arange(2 * nd, rec.x.shape[0]))
     x_mw, x_cw, x_sup = (rec.x.take(p) for p in parts)
     e0, h = model.dropper_rest_elongation_m[in_line], line.system_height_m
-    force = derived(lambda a, b, e: k_d * np.maximum((a + e) - b, 0.0), x_mw, x_cw, per_row=(e0,))
+    force = derived(functools.partial(_dropper_force, k_d), x_mw, x_cw, per_row=(e0,))
     static_sup = model.static.displacement_m[model.free][sup_idx]
     return CatenaryResult(
         time_s=time_s,
