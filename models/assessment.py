@@ -63,6 +63,7 @@ from .dynamics import (
 from .en50318 import IDEAL_20_HZ, ContactForceFilter, evaluate
 from .line import Line, require, require_at_most, require_finite, require_non_negative, require_positive
 from .pantograph import Train
+from .records import SteppedRows
 from .simulation import spans_section_m
 
 FloatArray = npt.NDArray[np.float64]
@@ -71,8 +72,9 @@ Report = Callable[[str, float], None]
 
 DROPPER_GROUP = 32
 """Droppers a passage simulates and counts together (:func:`run_member`): their multibody
-histories are dropped once counted, so a passage never holds every dropper's at once. A
-dropper's result is the same in any group, bit for bit (:func:`models.dropper_line.simulate_line`)."""
+histories are dropped once counted (the representative passage keeps a float32 part of them for
+its plots), so a passage never holds every dropper's at once. A dropper's result is the same in
+any group, bit for bit (:func:`models.dropper_line.simulate_line`)."""
 
 DEFAULT_SPEED_SIGMA_M_S = 2.0 / 3.6
 """Scatter of the actual speed around the timetable speed: sigma 2 km/h (at most 10 % of the
@@ -458,9 +460,9 @@ def run_member(
     cycles: list[tuple[FloatArray, FloatArray, FloatArray]] = []
     ends: list[str] = []
     slack = np.zeros(n)
-    group = max(n, 1) if keep_histories else DROPPER_GROUP
-    for g0 in range(0, n, group):
-        sel = idx[g0 : g0 + group]
+    kept: list[dict[str, npt.NDArray[Any]]] = []
+    for g0 in range(0, n, DROPPER_GROUP):
+        sel = idx[g0 : g0 + DROPPER_GROUP]
         quiet("droppers", g0 / n)
         mb = simulate_line(
             cat,
@@ -471,6 +473,8 @@ def run_member(
             progress=functools.partial(_group_progress, quiet, g0, sel.size, n),
         )
         quiet("fatigue", g0 / n)
+        if keep_histories:
+            kept.append(multibody_part(mb))
         for k, d in enumerate(sel):
             j = g0 + k
             per_end, extremes[j], slack[j] = dropper_fatigue(fat, cat, mb, k, int(d))
@@ -499,7 +503,7 @@ def run_member(
         fem_min_force_n=extremes[:, 3],
         slack_time_s=slack,
         contact=contact,
-        histories=passage_arrays(cat, mb, idx, cycles, ends) if keep_histories else None,
+        histories=passage_arrays(cat, join_parts(kept), idx, cycles, ends) if keep_histories else None,
     )
 
 
@@ -560,23 +564,9 @@ def moving_part(*histories: FloatArray | None) -> slice:
     return slice(first, last + 1)
 
 
-def passage_arrays(
-    cat: CatenaryResult,
-    mb: Any,
-    idx: IntArray,
-    cycles: list[tuple[FloatArray, FloatArray, FloatArray]],
-    critical_end: list[str],
-) -> dict[str, npt.NDArray[Any]]:
-    """One passage's histories for plots and the dropper detail (float32 where long)."""
-    offsets = np.cumsum([0] + [c[0].size for c in cycles]).astype(np.int64)
+def multibody_part(mb: DropperResult) -> dict[str, npt.NDArray[Any]]:
+    """What a passage's histories keep of a group of multibody droppers (float32 where long)."""
     return {
-        "time_s": cat.time_s,
-        "pantograph_position_m": cat.pantograph_position_m,
-        "contact_force_n": cat.contact_force_n.astype(np.float32),
-        "support_x_m": cat.support_x_m,
-        "support_uplift_m": cat.support_uplift_m.astype(np.float32),
-        "dropper_index": idx,
-        "fem_force_n": cat.dropper_force_n[idx].astype(np.float32),
         "mb_time_s": mb.time_s,
         "mb_samples": mb.n_samples,
         "mb_top_force_n": mb.top_force_n.astype(np.float32),
@@ -586,6 +576,53 @@ def passage_arrays(
         "lateral_time_s": mb.lateral_time_s,
         "lateral_m": mb.lateral_m.astype(np.float32),
         "node_arc_m": mb.node_arc_m,
+    }
+
+
+def join_parts(parts: list[dict[str, npt.NDArray[Any]]]) -> dict[str, npt.NDArray[Any]]:
+    """The groups' :func:`multibody_part` one after the other (droppers first); each group's
+    samples (axis 1) padded with NaN to the longest group's, past its own (``mb_samples`` counts
+    the valid ones, as within a group)."""
+    out = {}
+    for key in parts[0]:
+        arrays = [p[key] for p in parts]
+        if arrays[0].ndim >= 2 and key != "node_arc_m":
+            width = max(a.shape[1] for a in arrays)
+            arrays = [
+                np.pad(a, [(0, 0), (0, width - a.shape[1])] + [(0, 0)] * (a.ndim - 2), constant_values=np.nan)
+                for a in arrays
+            ]
+        out[key] = np.concatenate(arrays)
+    return out
+
+
+def _float32_rows(rows: SteppedRows, idx: IntArray) -> npt.NDArray[np.float32]:
+    """Rows ``idx`` of a record as float32, row by row (no float64 copy of them all)."""
+    out = np.empty((idx.size, rows.n_steps), dtype=np.float32)
+    for r, i in enumerate(idx.tolist()):
+        out[r] = rows.row(i)
+    return out
+
+
+def passage_arrays(
+    cat: CatenaryResult,
+    mb: dict[str, npt.NDArray[Any]],
+    idx: IntArray,
+    cycles: list[tuple[FloatArray, FloatArray, FloatArray]],
+    critical_end: list[str],
+) -> dict[str, npt.NDArray[Any]]:
+    """One passage's histories for plots and the dropper detail (float32 where long); ``mb`` the
+    droppers' :func:`multibody_part` (:func:`join_parts` of the groups)."""
+    offsets = np.cumsum([0] + [c[0].size for c in cycles]).astype(np.int64)
+    return {
+        "time_s": cat.time_s,
+        "pantograph_position_m": cat.pantograph_position_m,
+        "contact_force_n": cat.contact_force_n.astype(np.float32),
+        "support_x_m": cat.support_x_m,
+        "support_uplift_m": cat.support_uplift_m.astype(np.float32),
+        "dropper_index": idx,
+        "fem_force_n": _float32_rows(cat.dropper_force_n, idx),
+        **mb,
         "cycle_ranges": np.concatenate([c[0] for c in cycles]) if cycles else np.zeros(0),
         "cycle_means": np.concatenate([c[1] for c in cycles]) if cycles else np.zeros(0),
         "cycle_counts": np.concatenate([c[2] for c in cycles]) if cycles else np.zeros(0),

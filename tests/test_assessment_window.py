@@ -93,14 +93,26 @@ def test_the_option_reaches_the_assessment_and_a_stitched_line_is_422_under_it()
 
 def test_a_passage_counts_its_droppers_in_groups_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
     """run_member simulates and counts the droppers DROPPER_GROUP at a time (their histories are
-    dropped once counted); the member is the same as with all of them in one group, bit for bit."""
+    dropped once counted); the member, and the histories the representative one keeps, are the
+    same as with all of them in one group, bit for bit (the samples each dropper has)."""
     a = _assessment(3, False)
-    whole = run_member(a, 0, 1, keep_histories=True)  # one group: the histories are kept
+    assert assessment_module.DROPPER_GROUP >= 27  # the 3-span line's droppers: one group
+    whole = run_member(a, 0, 1, keep_histories=True)
     monkeypatch.setattr(assessment_module, "DROPPER_GROUP", 4)
     stages: list[str] = []
-    grouped = run_member(a, 0, 1, report=lambda stage, fraction: stages.append(stage))
+    grouped = run_member(a, 0, 1, keep_histories=True, report=lambda stage, fraction: stages.append(stage))
     assert grouped.damage.size == whole.damage.size > 2 * 4 * 2
     for name in ("damage", "max_force_n", "min_force_n", "fem_max_force_n", "fem_min_force_n", "slack_time_s"):
         np.testing.assert_array_equal(getattr(grouped, name), getattr(whole, name), err_msg=name)
     switches = [s for i, s in enumerate(stages) if i == 0 or s != stages[i - 1]]
     assert switches[:5] == ["catenary", "droppers", "fatigue", "droppers", "fatigue"]
+    h, g = whole.histories, grouped.histories
+    assert h is not None and g is not None and list(g) == list(h)
+    np.testing.assert_array_equal(g["mb_samples"], h["mb_samples"])
+    for j, n in enumerate(h["mb_samples"]):
+        for key in ("mb_time_s", "mb_top_force_n", "mb_bottom_force_n", "mb_top_moment_nm", "mb_bottom_moment_nm"):
+            np.testing.assert_array_equal(g[key][j, :n], h[key][j, :n], err_msg=key)
+        valid = ~np.isnan(h["lateral_m"][j, :, 0])
+        np.testing.assert_array_equal(g["lateral_m"][j][valid], h["lateral_m"][j][valid])
+    for key in ("fem_force_n", "node_arc_m", "cycle_ranges", "cycle_counts", "cycle_offsets", "critical_end"):
+        np.testing.assert_array_equal(g[key], h[key], err_msg=key)
