@@ -63,7 +63,6 @@ from .dynamics import (
 from .en50318 import IDEAL_20_HZ, ContactForceFilter, evaluate
 from .line import Line, require, require_at_most, require_finite, require_non_negative, require_positive
 from .pantograph import Train
-from .records import SteppedRows
 from .simulation import spans_section_m
 
 FloatArray = npt.NDArray[np.float64]
@@ -580,27 +579,20 @@ def multibody_part(mb: DropperResult) -> dict[str, npt.NDArray[Any]]:
 
 
 def join_parts(parts: list[dict[str, npt.NDArray[Any]]]) -> dict[str, npt.NDArray[Any]]:
-    """The groups' :func:`multibody_part` one after the other (droppers first); each group's
-    samples (axis 1) padded with NaN to the longest group's, past its own (``mb_samples`` counts
-    the valid ones, as within a group)."""
+    """The groups' :func:`multibody_part` one after the other (droppers first), arrays of two or
+    more axes padded with NaN along axis 1 to the widest group's: each group's samples past its
+    own (``mb_samples`` counts the valid ones, as within a group); ``node_arc_m``'s segments are
+    the same in every group."""
     out = {}
     for key in parts[0]:
         arrays = [p[key] for p in parts]
-        if arrays[0].ndim >= 2 and key != "node_arc_m":
+        if arrays[0].ndim >= 2:
             width = max(a.shape[1] for a in arrays)
             arrays = [
                 np.pad(a, [(0, 0), (0, width - a.shape[1])] + [(0, 0)] * (a.ndim - 2), constant_values=np.nan)
                 for a in arrays
             ]
         out[key] = np.concatenate(arrays)
-    return out
-
-
-def _float32_rows(rows: SteppedRows, idx: IntArray) -> npt.NDArray[np.float32]:
-    """Rows ``idx`` of a record as float32, row by row (no float64 copy of them all)."""
-    out = np.empty((idx.size, rows.n_steps), dtype=np.float32)
-    for r, i in enumerate(idx.tolist()):
-        out[r] = rows.row(i)
     return out
 
 
@@ -621,7 +613,7 @@ def passage_arrays(
         "support_x_m": cat.support_x_m,
         "support_uplift_m": cat.support_uplift_m.astype(np.float32),
         "dropper_index": idx,
-        "fem_force_n": _float32_rows(cat.dropper_force_n, idx),
+        "fem_force_n": cat.dropper_force_n.block(idx, dtype=np.float32),
         **mb,
         "cycle_ranges": np.concatenate([c[0] for c in cycles]) if cycles else np.zeros(0),
         "cycle_means": np.concatenate([c[1] for c in cycles]) if cycles else np.zeros(0),

@@ -281,6 +281,19 @@ def _dropper_force(k_d: float, x_mw: FloatArray, x_cw: FloatArray, rest_m: Float
     return out
 
 
+def _on_droppers(cols: FloatArray, lo: int, mw: IntArray, cw: IntArray) -> tuple[int, FloatArray]:
+    """A^T applied to columns of S^-1 given on the free DOFs [lo, lo + len): (first, rows), the rows
+    of the droppers first .. first + len(rows) with a clamp on the window (the others are zero)."""
+    hi = lo + cols.shape[0]
+    near = np.flatnonzero(((mw >= lo) & (mw < hi)) | ((cw >= lo) & (cw < hi)))
+    first, stop = (int(near.min()), int(near.max()) + 1) if near.size else (0, 0)
+    out = np.zeros((stop - first, cols.shape[1]))
+    for target, sign in ((mw[first:stop], 1.0), (cw[first:stop], -1.0)):
+        inside = (target >= lo) & (target < hi)
+        out[inside] += sign * cols[target[inside] - lo]
+    return first, out
+
+
 def _window(column: FloatArray) -> tuple[int, int]:
     """Smallest index range holding every entry above ROUND_OFF times the column's peak."""
     big = np.flatnonzero(np.abs(column) > ROUND_OFF * np.abs(column).max())
@@ -633,10 +646,8 @@ class _Stepper:
             dofs = np.unique(np.concatenate([mw[sel], cw[sel]]))
             lo, cols = self.inverse_columns(dofs)
             z = cols[:, np.searchsorted(dofs, mw[sel])] - cols[:, np.searchsorted(dofs, cw[sel])]
-            hi = lo + z.shape[0]
-            for target, sign in ((mw, 1.0), (cw, -1.0)):  # the droppers' clamps on the window
-                inside = np.flatnonzero((target >= lo) & (target < hi))
-                g_mat[np.ix_(inside, sel)] += sign * z[target[inside] - lo]
+            first, rows = _on_droppers(z, lo, mw, cw)  # A^T S^-1 a_j
+            g_mat[first : first + rows.shape[0], sel] = rows
             for c, j in enumerate(sel.tolist()):
                 wlo, whi = _window(z[:, c])
                 d_lo[j], d_hi[j] = lo + wlo, lo + whi
@@ -677,13 +688,7 @@ class _Stepper:
                 vals = vals[wlo:whi]
                 lo_all[r], hi_all[r] = lo + wlo, lo + whi
                 parts.append(vals.ravel())
-                # A^T S^-1 c over the droppers with a clamp on the window (the others are zero)
-                near = np.flatnonzero(((mw >= lo_all[r]) & (mw < hi_all[r])) | ((cw >= lo_all[r]) & (cw < hi_all[r])))
-                first, stop = (int(near.min()), int(near.max()) + 1) if near.size else (0, 0)
-                dcols = np.zeros((stop - first, 4))
-                for target, sign in ((mw[first:stop], 1.0), (cw[first:stop], -1.0)):
-                    inside = (target >= lo_all[r]) & (target < hi_all[r])
-                    dcols[inside] += sign * vals[target[inside] - lo_all[r]]
+                first, dcols = _on_droppers(vals, int(lo_all[r]), mw, cw)  # A^T S^-1 c
                 d_first[r] = first
                 d_parts.append(dcols.ravel())
                 own = idx[r, : k[r]]

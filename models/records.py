@@ -139,11 +139,13 @@ class SteppedRows(NDArrayOperatorsMixin):
         out[max(b, a) - lo :] = self.after[i]
         return out
 
-    def block(self, rows: npt.ArrayLike, lo: int = 0, hi: int | None = None) -> FloatArray:
-        """Rows ``rows`` over steps [lo, hi), dense."""
+    def block(
+        self, rows: npt.ArrayLike, lo: int = 0, hi: int | None = None, dtype: npt.DTypeLike = np.float64
+    ) -> npt.NDArray[Any]:
+        """Rows ``rows`` over steps [lo, hi), dense (in ``dtype``, row by row)."""
         idx = np.asarray(rows, dtype=np.int64).reshape(-1)
         hi = self.n_steps if hi is None else hi
-        out = np.empty((idx.size, max(hi - lo, 0)))
+        out = np.empty((idx.size, max(hi - lo, 0)), dtype=dtype)
         for r, i in enumerate(idx):
             out[r] = self.row(int(i), lo, hi)
         return out
