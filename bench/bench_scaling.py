@@ -16,6 +16,7 @@ a block of constant length, so the cost per span is constant once the line is lo
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import resource
 import subprocess
@@ -125,6 +126,17 @@ def main() -> int:
                 f"{mode}: {r['spans']:.0f} vs {base['spans']:.0f} spans: time per span x {per_span(r, 'wall_s'):.2f} "
                 f"(catenary x {per_span(r, 'catenary_s'):.2f}, droppers x {per_span(r, 'droppers_s'):.2f}, fatigue x "
                 f"{per_span(r, 'fatigue_s'):.2f}), memory per span x {per_span(r, 'peak_mib'):.2f}"
+            )
+        # the cost of the spans added from one line to the next: T(n) = a + b n has a constant b
+        # even where a short line's a is not 0 (a line shorter than the window's block)
+        for r0, r1 in itertools.pairwise(rs):
+            added = r1["spans"] - r0["spans"]
+            print(
+                f"{mode}: spans {r0['spans']:.0f} -> {r1['spans']:.0f}: time per added span "
+                f"{(r1['wall_s'] - r0['wall_s']) / added:.3f} s (catenary "
+                f"{(r1['catenary_s'] - r0['catenary_s']) / added:.3f} s, droppers "
+                f"{(r1['droppers_s'] - r0['droppers_s']) / added:.3f} s), memory per added span "
+                f"{(r1['peak_mib'] - r0['peak_mib']) / added:.1f} MiB"
             )
     if "full" in rows and "window" in rows:
         for f, w in zip(rows["full"], rows["window"], strict=True):
