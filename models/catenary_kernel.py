@@ -14,8 +14,8 @@ the arithmetic of a step:
    whose passes are plain loops) on its leading block (the DOFs stepped; with a stepping window,
    of the window's block, cut from the wire beyond: see ``run_steps``), as S =
    V^T diag(1 / scale) V with V unit upper triangular, so no division sits on the recurrence;
-   the right-hand side is built inside the forward pass and the new state [x, v, a, q, p]
-   inside the backward pass;
+   the forward pass first builds the right-hand side, the backward pass ends with the new
+   state [x, v, a, q, p];
 3. the local piecewise-linear problem of the slack droppers and the contacts
    (:func:`solve_local`, an active-set iteration that is exact once the sets settle);
 4. the corrections S^-1 a_j q_j and S^-1 c_p lambda_p on the windows where those columns are
@@ -26,11 +26,14 @@ Everything is a plain loop over arrays, compiled once and cached on disk (``cach
 ``NUMBA_CACHE_DIR`` sets where, e.g. in a container whose site-packages are read-only). Numba
 earns its place here: the numpy loop made 40 calls a step and the interpreter's overhead per
 call was most of its cost. A step is now mostly its two substitution passes (about 1.2 MB of
-arrays at 5845 DOFs, which stay in the core's cache); their recurrences keep the last five
+arrays at 5845 DOFs, which stay in the core's cache). Their recurrences keep the last five
 values in registers, so a row waits on one multiply and one subtraction, not on a store and
-its reload (this halved the forward pass: 60 -> 30 us at 5845 DOFs). Plain IEEE arithmetic
-(no fastmath), so a result does not depend on the machine's instruction set beyond what
-numpy's own does.
+its reload (this halved the forward pass: 60 -> 30 us at 5845 DOFs); and the work of a pass
+that does not sit on its recurrence (the right-hand side rows M q + const, the new state's
+rows) is a loop of its own, which the compiler vectorises, so the recurrence loop carries
+only itself (the two passes 12.4 -> 7.0 ns per DOF, ``bench/bench_passes.py``; the same
+numbers, bit for bit). Plain IEEE arithmetic (no fastmath), so a result does not depend on
+the machine's instruction set beyond what numpy's own does.
 """
 
 from __future__ import annotations
@@ -172,6 +175,7 @@ def _backward_update_banded(
     vs: np.ndarray,
     acc: np.ndarray,
     nxt: np.ndarray,
+    nxt_lo: int,
     combined: np.ndarray,
     m: int,
 ) -> None:
@@ -186,20 +190,24 @@ def _backward_update_banded(
         xn = s + gamma_k * pk[i]
         x_, v_, a_ = xs[i], vs[i], acc[i]
         for r in range(5):
-            nxt[1 + r, i] = combined[r, 0] * xn + combined[r, 1] * x_ + combined[r, 2] * v_ + combined[r, 3] * a_
+            nxt[1 + r, nxt_lo + i] = (
+                combined[r, 0] * xn + combined[r, 1] * x_ + combined[r, 2] * v_ + combined[r, 3] * a_
+            )
 
 
 @njit(cache=True)
 def rhs_forward(mu: np.ndarray, const: np.ndarray, q: np.ndarray, vu: np.ndarray, y: np.ndarray, m: int) -> None:
-    """y = V^-T (const + M q) on the leading m rows, in one pass (``const`` holds this step's
-    sparse terms too).
+    """y = V^-T (const + M q) on the leading m rows (``const`` holds this step's sparse terms
+    too): the right-hand side rows into y, then the substitution on them in place.
 
     ``mu[o, j] = M[j, j + o]`` and ``vu[r, i] = V[i, i + 1 + r]`` (o, r + 1 = 0..5): the
     symmetric M and the unit factor V are each stored once, by their upper diagonals, and read
     here along their columns (the per-step cost is the memory these passes stream, so nothing
-    is stored twice). The right-hand side row is independent work the core overlaps with the
-    substitution's recurrence. The interior runs on shifted views with non-negative indices
-    only (a negative offset in an index costs numba a wrap-around select per access).
+    is stored twice). The right-hand side rows are independent of each other and of the
+    recurrence, so they are a loop of their own, which vectorises (each row's sum in the same
+    order as before, so the same numbers); fused into the recurrence's loop they cost twice as
+    much. The interior runs on shifted views with non-negative indices only (a negative offset
+    in an index costs numba a wrap-around select per access).
     """
     if vu.shape[0] != 5 or mu.shape[0] != 6:
         _rhs_forward_banded(mu, const, q, vu, y, m)
@@ -223,16 +231,19 @@ def rhs_forward(mu: np.ndarray, const: np.ndarray, q: np.ndarray, vu: np.ndarray
         # V[j - d, j] = vu[d - 1, j - d]
         v1, v2, v3, v4, v5 = vu[0, 4:], vu[1, 3:], vu[2, 2:], vu[3, 1:], vu[4, 0:]
         y5 = y[5:]
-        # the last five y in registers: the recurrence then waits on one multiply and one
-        # subtraction per row, not on a store and its reload (twice as fast, same arithmetic)
-        t0, t1, t2, t3, t4 = y[0], y[1], y[2], y[3], y[4]
+        # first the right-hand side rows, independent of each other: a loop the compiler
+        # vectorises (each row's sum in the same order, so the same numbers)
         for k in range(n):
-            b = c[k] + (
+            y5[k] = c[k] + (
                 ((b5[k] * q0[k] + b4[k] * q1[k]) + (b3[k] * q2[k] + b2[k] * q3[k]))
                 + ((b1[k] * q4[k] + a0[k] * q5[k]) + (a1[k] * q6[k] + a2[k] * q7[k]))
                 + ((a3[k] * q8[k] + a4[k] * q9[k]) + a5[k] * q10[k])
             )
-            s = (b - (v5[k] * t0 + v4[k] * t1)) - (v3[k] * t2 + v2[k] * t3)
+        # then the recurrence alone, the last five y in registers: a row waits on one multiply
+        # and one subtraction, not on a store and its reload
+        t0, t1, t2, t3, t4 = y[0], y[1], y[2], y[3], y[4]
+        for k in range(n):
+            s = (y5[k] - (v5[k] * t0 + v4[k] * t1)) - (v3[k] * t2 + v2[k] * t3)
             s = s - v1[k] * t4
             y5[k] = s
             t0, t1, t2, t3, t4 = t1, t2, t3, t4, s
@@ -255,16 +266,20 @@ def backward_update(
     vs: np.ndarray,
     acc: np.ndarray,
     nxt: np.ndarray,
+    nxt_lo: int,
     combined: np.ndarray,
     m: int,
 ) -> None:
-    """y = V^-1 diag(scale) y on the leading m rows and, in the same pass, the new state
-    nxt[1 + r] = combined[r] @ [y + gamma_k p, x, v, a] (rows: x, v, a, q, p).
+    """y = V^-1 diag(scale) y on the leading m rows, then the new state
+    nxt[1 + r, nxt_lo + i] = combined[r] @ [y + gamma_k p, x, v, a]_i (rows: x, v, a, q, p) in a
+    loop of its own (independent rows: it vectorises).
 
-    ``vu[r, i] = V[i, i + 1 + r]``. ``combined`` must have the 5 rows of that state.
+    ``vu[r, i] = V[i, i + 1 + r]``. ``combined`` must have the 5 rows of that state. ``nxt`` is
+    the whole state array and ``nxt_lo`` the column of row 0 (a view ``nxt[:, lo:]`` would have
+    rows of unknown stride to the compiler, and its loop would not vectorise).
     """
     if vu.shape[0] != 5:
-        _backward_update_banded(vu, scale, y, gamma_k, pk, xs, vs, acc, nxt, combined, m)
+        _backward_update_banded(vu, scale, y, gamma_k, pk, xs, vs, acc, nxt, nxt_lo, combined, m)
         return
     c = combined
     c00, c01, c02, c03 = c[0, 0], c[0, 1], c[0, 2], c[0, 3]
@@ -272,17 +287,20 @@ def backward_update(
     c20, c21, c22, c23 = c[2, 0], c[2, 1], c[2, 2], c[2, 3]
     c30, c31, c32, c33 = c[3, 0], c[3, 1], c[3, 2], c[3, 3]
     c40, c41, c42, c43 = c[4, 0], c[4, 1], c[4, 2], c[4, 3]
-    o1, o2, o3, o4, o5 = nxt[1], nxt[2], nxt[3], nxt[4], nxt[5]
+    # rows of the (C-ordered) state from column nxt_lo on: contiguous, so the state loop vectorises
+    o1, o2, o3, o4, o5 = nxt[1, nxt_lo:], nxt[2, nxt_lo:], nxt[3, nxt_lo:], nxt[4, nxt_lo:], nxt[5, nxt_lo:]
     u0, u1, u2, u3, u4 = vu[0], vu[1], vu[2], vu[3], vu[4]
-    # y[i + 1 .. i + 5] in registers (as in the forward pass); beyond the m rows they are 0,
-    # so the last rows need no loop of their own
+    # the recurrence alone, y[i + 1 .. i + 5] in registers (as in the forward pass); beyond the
+    # m rows they are 0, so the last rows need no loop of their own
     t1 = t2 = t3 = t4 = t5 = 0.0
     for i in range(m - 1, -1, -1):
         s = (y[i] * scale[i] - (u4[i] * t5 + u3[i] * t4)) - (u2[i] * t3 + u1[i] * t2)
         s = s - u0[i] * t1
         y[i] = s
         t5, t4, t3, t2, t1 = t4, t3, t2, t1, s
-        xn = s + gamma_k * pk[i]
+    # then the new state, row by row independent: a loop the compiler vectorises
+    for i in range(m):
+        xn = y[i] + gamma_k * pk[i]
         x_, v_, a_ = xs[i], vs[i], acc[i]
         o1[i] = c00 * xn + c01 * x_ + c02 * v_ + c03 * a_
         o2[i] = c10 * xn + c11 * x_ + c12 * v_ + c13 * a_
@@ -459,7 +477,8 @@ def run_steps(
             xs[lo:hi],
             vs[lo:hi],
             acc[lo:hi],
-            nxt[:, lo:hi],
+            nxt,
+            lo,
             combined,
             m - lo,
         )

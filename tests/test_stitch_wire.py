@@ -141,7 +141,7 @@ def test_the_banded_passes_equal_the_written_out_ones() -> None:
     outs = []
     for fn in (backward_update, _backward_update_banded):
         y, nxt = y1.copy(), np.zeros((6, nf))
-        fn(vu, scale, y, 0.3, pk, xs, vs, acc, nxt, combined, m)
+        fn(vu, scale, y, 0.3, pk, xs, vs, acc, nxt, 0, combined, m)
         outs.append((y, nxt))
     np.testing.assert_allclose(outs[0][0][:m], outs[1][0][:m], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(outs[0][1][:, :m], outs[1][1][:, :m], rtol=1e-12, atol=1e-12)
