@@ -281,12 +281,20 @@ def _dropper_force(k_d: float, x_mw: FloatArray, x_cw: FloatArray, rest_m: Float
     return out
 
 
-def _on_droppers(cols: FloatArray, lo: int, mw: IntArray, cw: IntArray) -> tuple[int, FloatArray]:
+def _on_droppers(
+    cols: FloatArray, lo: int, mw: IntArray, cw: IntArray, sorted_clamps: bool = False
+) -> tuple[int, FloatArray]:
     """A^T applied to columns of S^-1 given on the free DOFs [lo, lo + len): (first, rows), the rows
-    of the droppers first .. first + len(rows) with a clamp on the window (the others are zero)."""
+    of the droppers first .. first + len(rows) with a clamp on the window (the others are zero).
+    ``sorted_clamps``: mw and cw both ascend, so the droppers near are found by bisection, not
+    by a pass over every dropper of the line (the same range)."""
     hi = lo + cols.shape[0]
-    near = np.flatnonzero(((mw >= lo) & (mw < hi)) | ((cw >= lo) & (cw < hi)))
-    first, stop = (int(near.min()), int(near.max()) + 1) if near.size else (0, 0)
+    if sorted_clamps:
+        ranges = [(int(a), int(b)) for a, b in (np.searchsorted(mw, (lo, hi)), np.searchsorted(cw, (lo, hi))) if b > a]
+        first, stop = (min(a for a, _ in ranges), max(b for _, b in ranges)) if ranges else (0, 0)
+    else:
+        near = np.flatnonzero(((mw >= lo) & (mw < hi)) | ((cw >= lo) & (cw < hi)))
+        first, stop = (int(near.min()), int(near.max()) + 1) if near.size else (0, 0)
     out = np.zeros((stop - first, cols.shape[1]))
     for target, sign in ((mw[first:stop], 1.0), (cw[first:stop], -1.0)):
         inside = (target >= lo) & (target < hi)
@@ -677,18 +685,24 @@ class _Stepper:
         d_parts: list[FloatArray] = []
         local = np.zeros((rows, 4, 4))
         parts: list[FloatArray] = []
+        ascending = bool(np.all(np.diff(mw) >= 0) and np.all(np.diff(cw) >= 0))
         for start in range(0, rows, batch):
             sel = np.arange(start, min(rows, start + batch))
             dofs = np.unique(np.concatenate([idx[r, : k[r]] for r in sel]))
             lo, cols = self.inverse_columns(dofs)
-            for r in sel.tolist():
-                vals = np.zeros((cols.shape[0], 4))
-                vals[:, : k[r]] = cols[:, np.searchsorted(dofs, idx[r, : k[r]])]
-                wlo, whi = _window(np.abs(vals).max(axis=1))
-                vals = vals[wlo:whi]
+            # the batch's columns at once, (window, rows, 4), zero past a row's free DOFs, and each
+            # row's window (:func:`_window` of its largest entry by DOF, for all rows together)
+            valid = np.arange(4) < k[sel][:, None]
+            batch_vals = np.where(valid, cols[:, np.searchsorted(dofs, np.where(valid, idx[sel], dofs[0]))], 0.0)
+            size = np.abs(batch_vals).max(axis=2)
+            big = size > ROUND_OFF * size.max(axis=0)
+            w_lo, w_hi = big.argmax(axis=0), big.shape[0] - big[::-1].argmax(axis=0)
+            for c, r in enumerate(sel.tolist()):
+                wlo, whi = int(w_lo[c]), int(w_hi[c])
+                vals = np.ascontiguousarray(batch_vals[wlo:whi, c])
                 lo_all[r], hi_all[r] = lo + wlo, lo + whi
                 parts.append(vals.ravel())
-                first, dcols = _on_droppers(vals, int(lo_all[r]), mw, cw)  # A^T S^-1 c
+                first, dcols = _on_droppers(vals, int(lo_all[r]), mw, cw, ascending)  # A^T S^-1 c
                 d_first[r] = first
                 d_parts.append(dcols.ravel())
                 own = idx[r, : k[r]]

@@ -233,6 +233,24 @@ def test_the_dropper_columns_from_windows_of_the_band_equal_the_full_solve() -> 
         np.testing.assert_allclose(vals, z[lo:hi, j], rtol=0, atol=1e-15 * peak)
 
 
+def test_the_droppers_near_a_window_by_bisection_are_those_of_the_pass_over_every_dropper() -> None:
+    """A^T on windowed columns (:func:`models.dynamics._on_droppers`): with ascending clamp DOFs
+    the droppers near a window are found by bisection; the rows equal the general pass's bit for
+    bit, for windows inside, across, before and past the line's droppers."""
+    from models.dynamics import _on_droppers
+
+    model = build_model(dataclasses.replace(EN50318_LINE, n_spans=4))
+    mw, cw = model.dropper_mw, model.dropper_cw
+    assert np.all(np.diff(mw) > 0) and np.all(np.diff(cw) > 0)  # the reference line's clamps ascend
+    rng = np.random.default_rng(7)
+    nf = model.free.size
+    for lo, width in [(0, 40), (int(mw[3]) - 5, 300), (int(cw[10]), 1), (nf - 30, 30), (0, nf), (int(mw[0]) - 9, 8)]:
+        cols = rng.normal(size=(width, 4))
+        general = _on_droppers(cols, lo, mw, cw)
+        fast = _on_droppers(cols, lo, mw, cw, sorted_clamps=True)
+        assert general[0] == fast[0] and np.array_equal(general[1], fast[1])
+
+
 def test_a_trailing_pantograph_does_not_disturb_the_leader_before_it_arrives() -> None:
     """Causality: until the second pantograph is on the wire the run equals the single one."""
     model = build_model(EN50318_LINE)
