@@ -57,6 +57,7 @@ from .dropper import (
     own_time_step,
 )
 from .dropper_kernel import hermite, run_line
+from .dropper_wire import ComplexArray
 from .dynamics import CatenaryResult
 from .line import GRAVITY_M_S2, Line, require, require_non_negative, require_positive
 from .records import SteppedRows
@@ -252,6 +253,30 @@ class _Record:
     dropper_length_m: FloatArray
 
 
+STATICS_BATCH = 16
+"""Droppers whose starting statics are solved together (:func:`_start_equilibria`)."""
+
+
+def _start_equilibria(
+    cat: _Record, droppers: IntArray, starts: FloatArray, wire: DropperWire, n_segments: int
+) -> ComplexArray:
+    """The chains of ``droppers`` in static equilibrium between their clamps at their windows'
+    starts, (len, n + 1) complex, solved as one batch of chains. Each chain's Newton iteration is
+    its own (a converged chain is left as it is; every array operation is row by row), so each
+    result is bit for bit the one of the chain alone; the batch only shares the interpreter's
+    overhead, which was most of a single chain's cost."""
+    t0, h, n_fem = float(cat.time_s[0]), cat.time_step_s, cat.time_s.size
+    ends = np.empty((2, droppers.size), dtype=complex)
+    for k, (j, start) in enumerate(zip(droppers.tolist(), starts.tolist(), strict=True)):
+        # the two samples around the start, and their neighbours (what _simulate_one reads there)
+        first = min(max(int(np.floor((start - t0) / h)) - 2, 0), max(n_fem - 2, 0))
+        last = min(first + 5, n_fem)
+        for e, (y, v) in enumerate(((cat.mw_height_m, cat.mw_velocity_m_s), (cat.cw_height_m, cat.cw_velocity_m_s))):
+            ends[e, k] = 1j * hermite(start, t0, h, y.row(j, first, last), v.row(j, first, last), first, n_fem)
+    chain = Chain(cat.dropper_length_m[droppers], wire, n_segments)
+    return chain.equilibrium(ends[0], ends[1])
+
+
 def _simulate_one(
     cat: _Record,
     j: int,
@@ -261,13 +286,15 @@ def _simulate_one(
     clamps: ClampCompliance | None,
     fem_stiffness_n_m: float,
     sideways_m: tuple[float, float] | None = None,
+    start_state: ComplexArray | None = None,
 ) -> ChainHistory:
     """Dropper j of the record over its window [start, end] s, on its own step (its stability
     limit): nothing in it depends on which other droppers are simulated, or where.
 
     ``sideways_m`` = (a, b): an ambient sideways state at the window's start, in the first taut
     sideways mode: x = a sin(pi s / L), v = b omega_1 sin(pi s / L), omega_1 = (pi / L)
-    sqrt(T / mu) at the starting tension (:func:`ambient_sideways_states`)."""
+    sqrt(T / mu) at the starting tension (:func:`ambient_sideways_states`). ``start_state``: the
+    chain's static equilibrium at the start, where already solved (:func:`_start_equilibria`)."""
     start, end = window
     length = float(cat.dropper_length_m[j])
     chain = Chain([length], wire, settings.n_segments)
@@ -282,9 +309,12 @@ def _simulate_one(
     top_y, top_v = cat.mw_height_m.row(j, first, last), cat.mw_velocity_m_s.row(j, first, last)
     bot_y, bot_v = cat.cw_height_m.row(j, first, last), cat.cw_velocity_m_s.row(j, first, last)
     rec = (first, n_fem)
-    z = chain.equilibrium(
-        1j * hermite(start, t0, h, top_y, top_v, *rec), 1j * hermite(start, t0, h, bot_y, bot_v, *rec)
-    )[0]
+    if start_state is None:
+        z = chain.equilibrium(
+            1j * hermite(start, t0, h, top_y, top_v, *rec), 1j * hermite(start, t0, h, bot_y, bot_v, *rec)
+        )[0]
+    else:
+        z = start_state.copy()
     # the ends may already move: start every node with the velocity that interpolates the two
     # ends' along the chain (a rigid-like motion), not at rest, to avoid a spurious jerk
     x = (start - t0) / h
@@ -331,11 +361,16 @@ def _simulate_batch(
     start, end = windows
     weight = np.cumsum(end - start) / max(float(np.sum(end - start)), 1e-300)
     out = []
+    statics: ComplexArray = np.zeros((0, settings.n_segments + 1), dtype=complex)
     for k, j in enumerate(droppers):
+        if k % STATICS_BATCH == 0:  # the next few droppers' starting statics, as one batch
+            part = slice(k, k + STATICS_BATCH)
+            statics = _start_equilibria(cat, droppers[part], start[part], wire, settings.n_segments)
         one = None if clamps is None else clamps.take([k])
         side = None if sideways_m is None else (float(sideways_m[k, 0]), float(sideways_m[k, 1]))
         window = (float(start[k]), float(end[k]))
-        out.append(_simulate_one(cat, int(j), wire, settings, window, one, fem_stiffness_n_m, side))
+        z0 = statics[k % STATICS_BATCH]
+        out.append(_simulate_one(cat, int(j), wire, settings, window, one, fem_stiffness_n_m, side, z0))
         if progress is not None:
             progress(float(weight[k]))
     return out

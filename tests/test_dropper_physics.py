@@ -263,3 +263,19 @@ def test_the_record_interpolated_from_its_part_around_the_run_is_the_whole_recor
         assert hermite(t, t0, h, y[a:b], v[a:b], a, n) == hermite(t, t0, h, y, v, 0, n)
     assert hermite(t0 + 300 * h, t0, h, y[first:last], v[first:last], first, n) == y[last - 1]
     assert hermite(t0 + 100 * h, t0, h, y[first:last], v[first:last], first, n) == y[first]
+
+
+def test_the_chains_statics_solved_as_a_batch_are_each_chains_alone() -> None:
+    """Line mode solves the starting statics of a few droppers as one batch of chains: each
+    result is bit for bit the chain's alone (its own Newton iteration, row by row arithmetic),
+    for droppers of different lengths, bowed (ends closer than the length) or stretched."""
+    wire = DropperWire()
+    lengths = np.array([0.52, 1.014, 0.75, 1.3, 0.61])
+    gap = np.array([0.999, 1.0004, 0.93, 1.0, 0.97])  # chord / length
+    sideways = np.array([0.0, 0.002, -0.004, 0.0, 0.001])
+    top = 1j * np.array([1.2, 1.25, 1.18, 1.3, 1.21])
+    bottom = top - 1j * lengths * gap + sideways
+    batch = Chain(lengths, wire, 30).equilibrium(top, bottom)
+    for b in range(lengths.size):
+        alone = Chain(lengths[b : b + 1], wire, 30).equilibrium(top[b], bottom[b])[0]
+        assert np.array_equal(batch[b], alone), b
