@@ -31,9 +31,10 @@ values in registers, so a row waits on one multiply and one subtraction, not on 
 its reload (this halved the forward pass: 60 -> 30 us at 5845 DOFs); and the work of a pass
 that does not sit on its recurrence (the right-hand side rows M q + const, the new state's
 rows) is a loop of its own, which the compiler vectorises, so the recurrence loop carries
-only itself (the two passes 12.4 -> 7.0 ns per DOF, ``bench/bench_passes.py``; the same
-numbers, bit for bit). Plain IEEE arithmetic (no fastmath), so a result does not depend on
-the machine's instruction set beyond what numpy's own does.
+only itself (the two passes 10.4-10.8 -> 6.3-6.9 ns per DOF at 5845-12000 DOFs,
+``bench/bench_passes.py``; the same numbers, bit for bit). Plain IEEE arithmetic (no
+fastmath), so a result does not depend on the machine's instruction set beyond what numpy's
+own does.
 """
 
 from __future__ import annotations
@@ -205,8 +206,8 @@ def rhs_forward(mu: np.ndarray, const: np.ndarray, q: np.ndarray, vu: np.ndarray
     here along their columns (the per-step cost is the memory these passes stream, so nothing
     is stored twice). The right-hand side rows are independent of each other and of the
     recurrence, so they are a loop of their own, which vectorises (each row's sum in the same
-    order as before, so the same numbers); fused into the recurrence's loop they cost twice as
-    much. The interior runs on shifted views with non-negative indices only (a negative offset
+    order as before, so the same numbers); fused into the recurrence's loop the pass took about
+    1.5 times as long. The interior runs on shifted views with non-negative indices only (a negative offset
     in an index costs numba a wrap-around select per access).
     """
     if vu.shape[0] != 5 or mu.shape[0] != 6:
