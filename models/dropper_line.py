@@ -257,6 +257,11 @@ STATICS_BATCH = 16
 """Droppers whose starting statics are solved together (:func:`_start_equilibria`)."""
 
 
+def _part_start(start_s: float, t0: float, h: float, n_fem: int) -> int:
+    """The first record sample a dropper's run from ``start_s`` reads: two before the start's."""
+    return min(max(int(np.floor((start_s - t0) / h)) - 2, 0), max(n_fem - 2, 0))
+
+
 def _start_equilibria(
     cat: _Record, droppers: IntArray, starts: FloatArray, wire: DropperWire, n_segments: int
 ) -> ComplexArray:
@@ -268,8 +273,8 @@ def _start_equilibria(
     t0, h, n_fem = float(cat.time_s[0]), cat.time_step_s, cat.time_s.size
     ends = np.empty((2, droppers.size), dtype=complex)
     for k, (j, start) in enumerate(zip(droppers.tolist(), starts.tolist(), strict=True)):
-        # the two samples around the start, and their neighbours (what _simulate_one reads there)
-        first = min(max(int(np.floor((start - t0) / h)) - 2, 0), max(n_fem - 2, 0))
+        # the two samples around the start, and their neighbours (what the run reads there)
+        first = _part_start(start, t0, h, n_fem)
         last = min(first + 5, n_fem)
         for e, (y, v) in enumerate(((cat.mw_height_m, cat.mw_velocity_m_s), (cat.cw_height_m, cat.cw_velocity_m_s))):
             ends[e, k] = 1j * hermite(start, t0, h, y.row(j, first, last), v.row(j, first, last), first, n_fem)
@@ -285,8 +290,8 @@ def _simulate_one(
     window: tuple[float, float],
     clamps: ClampCompliance | None,
     fem_stiffness_n_m: float,
+    start_state: ComplexArray,
     sideways_m: tuple[float, float] | None = None,
-    start_state: ComplexArray | None = None,
 ) -> ChainHistory:
     """Dropper j of the record over its window [start, end] s, on its own step (its stability
     limit): nothing in it depends on which other droppers are simulated, or where.
@@ -294,7 +299,7 @@ def _simulate_one(
     ``sideways_m`` = (a, b): an ambient sideways state at the window's start, in the first taut
     sideways mode: x = a sin(pi s / L), v = b omega_1 sin(pi s / L), omega_1 = (pi / L)
     sqrt(T / mu) at the starting tension (:func:`ambient_sideways_states`). ``start_state``: the
-    chain's static equilibrium at the start, where already solved (:func:`_start_equilibria`)."""
+    chain's static equilibrium between the clamps at the start (:func:`_start_equilibria`)."""
     start, end = window
     length = float(cat.dropper_length_m[j])
     chain = Chain([length], wire, settings.n_segments)
@@ -304,17 +309,11 @@ def _simulate_one(
     n_steps = (n_out - 1) * k_out
     t0, h, n_fem = float(cat.time_s[0]), cat.time_step_s, cat.time_s.size
     # the record's samples around the run only [first, last): the run reads no others
-    first = min(max(int(np.floor((start - t0) / h)) - 2, 0), max(n_fem - 2, 0))
+    first = _part_start(start, t0, h, n_fem)
     last = max(min(int(np.floor((start + n_steps * dt - t0) / h)) + 3, n_fem), first + 2)
     top_y, top_v = cat.mw_height_m.row(j, first, last), cat.mw_velocity_m_s.row(j, first, last)
     bot_y, bot_v = cat.cw_height_m.row(j, first, last), cat.cw_velocity_m_s.row(j, first, last)
-    rec = (first, n_fem)
-    if start_state is None:
-        z = chain.equilibrium(
-            1j * hermite(start, t0, h, top_y, top_v, *rec), 1j * hermite(start, t0, h, bot_y, bot_v, *rec)
-        )[0]
-    else:
-        z = start_state.copy()
+    z = start_state.copy()
     # the ends may already move: start every node with the velocity that interpolates the two
     # ends' along the chain (a rigid-like motion), not at rest, to avoid a spurious jerk
     x = (start - t0) / h
@@ -361,18 +360,17 @@ def _simulate_batch(
     start, end = windows
     weight = np.cumsum(end - start) / max(float(np.sum(end - start)), 1e-300)
     out = []
-    statics: ComplexArray = np.zeros((0, settings.n_segments + 1), dtype=complex)
-    for k, j in enumerate(droppers):
-        if k % STATICS_BATCH == 0:  # the next few droppers' starting statics, as one batch
-            part = slice(k, k + STATICS_BATCH)
-            statics = _start_equilibria(cat, droppers[part], start[part], wire, settings.n_segments)
-        one = None if clamps is None else clamps.take([k])
-        side = None if sideways_m is None else (float(sideways_m[k, 0]), float(sideways_m[k, 1]))
-        window = (float(start[k]), float(end[k]))
-        z0 = statics[k % STATICS_BATCH]
-        out.append(_simulate_one(cat, int(j), wire, settings, window, one, fem_stiffness_n_m, side, z0))
-        if progress is not None:
-            progress(float(weight[k]))
+    for b0 in range(0, droppers.size, STATICS_BATCH):
+        part = slice(b0, b0 + STATICS_BATCH)  # these droppers' starting statics, as one batch
+        statics = _start_equilibria(cat, droppers[part], start[part], wire, settings.n_segments)
+        for k in range(b0, b0 + statics.shape[0]):
+            one = None if clamps is None else clamps.take([k])
+            side = None if sideways_m is None else (float(sideways_m[k, 0]), float(sideways_m[k, 1]))
+            window = (float(start[k]), float(end[k]))
+            z0 = statics[k - b0]
+            out.append(_simulate_one(cat, int(droppers[k]), wire, settings, window, one, fem_stiffness_n_m, z0, side))
+            if progress is not None:
+                progress(float(weight[k]))
     return out
 
 

@@ -525,6 +525,8 @@ class _Stepper:
             self.v_upper[d - 1, : nf - d] = factor[kd - d, d:] / diag[: nf - d]
         self.scale = 1.0 / diag**2
         self.n_elements = model.mesh.n_nodes - 1
+        # the droppers near a window found by bisection (:func:`_on_droppers`) where clamps ascend
+        self.clamps_ascend = bool(np.all(np.diff(mw) >= 0) and np.all(np.diff(cw) >= 0))
         self.g_mat, self.d_lo, self.d_hi, self.d_values = self.dropper_columns(mw, cw)
         self.d_off = start_offsets(self.d_hi - self.d_lo)
 
@@ -654,7 +656,7 @@ class _Stepper:
             dofs = np.unique(np.concatenate([mw[sel], cw[sel]]))
             lo, cols = self.inverse_columns(dofs)
             z = cols[:, np.searchsorted(dofs, mw[sel])] - cols[:, np.searchsorted(dofs, cw[sel])]
-            first, rows = _on_droppers(z, lo, mw, cw)  # A^T S^-1 a_j
+            first, rows = _on_droppers(z, lo, mw, cw, self.clamps_ascend)  # A^T S^-1 a_j
             g_mat[first : first + rows.shape[0], sel] = rows
             for c, j in enumerate(sel.tolist()):
                 wlo, whi = _window(z[:, c])
@@ -685,7 +687,6 @@ class _Stepper:
         d_parts: list[FloatArray] = []
         local = np.zeros((rows, 4, 4))
         parts: list[FloatArray] = []
-        ascending = bool(np.all(np.diff(mw) >= 0) and np.all(np.diff(cw) >= 0))
         for start in range(0, rows, batch):
             sel = np.arange(start, min(rows, start + batch))
             dofs = np.unique(np.concatenate([idx[r, : k[r]] for r in sel]))
@@ -702,7 +703,7 @@ class _Stepper:
                 vals = np.ascontiguousarray(batch_vals[wlo:whi, c])
                 lo_all[r], hi_all[r] = lo + wlo, lo + whi
                 parts.append(vals.ravel())
-                first, dcols = _on_droppers(vals, int(lo_all[r]), mw, cw, ascending)  # A^T S^-1 c
+                first, dcols = _on_droppers(vals, int(lo_all[r]), mw, cw, self.clamps_ascend)  # A^T S^-1 c
                 d_first[r] = first
                 d_parts.append(dcols.ravel())
                 own = idx[r, : k[r]]
