@@ -6,7 +6,10 @@ the full line and with the stepping window (the documented lengths,
 Run from the repository root: ``python bench/bench_scaling.py [--spans 10 20 40] [--modes full window]``.
 
 Prints, per line, the wall time of the stages (one process, after the compiled kernels are
-loaded), the time per span-passage and the process's peak resident memory. The dropper and
+loaded), the time per span-passage and the process's peak resident memory; then the work behind
+those times (counted by read-only wrappers in the child): the catenary's DOF-steps (the free
+DOFs each step works on) and the time in its steps, its set-up, and the droppers' simulated
+seconds (their windows), each per span and per unit of work. The dropper and
 fatigue stages grow with the number of droppers; the catenary's steps grow with the line and so
 does the work of each step (the whole wire behind the pantograph keeps ringing, and the wire
 ahead of it is at rest only until the fastest waves get there); with the window a step works on
@@ -16,6 +19,7 @@ a block of constant length, so the cost per span is constant once the line is lo
 from __future__ import annotations
 
 import argparse
+import inspect
 import itertools
 import json
 import resource
@@ -23,8 +27,42 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def instrument() -> dict[str, Any]:
+    """Count the work of the next passage (read-only wrappers in this child process): the
+    catenary's DOF-steps (the free DOFs each step of the kernel works on, the block up to the
+    waves' front: ``run_steps``'s ``active_dofs``, ``lo``, ``hi``) and the time in its steps, and
+    the catenary record the droppers' windows are cut from."""
+    import models.assessment
+    import models.dynamics
+
+    work: dict[str, Any] = {"dof_steps": 0.0, "stepping_s": 0.0, "catenary": []}
+    kernel = models.dynamics.run_steps
+    signature = inspect.signature(kernel.py_func)
+    simulate = models.assessment.simulate
+
+    def counted_steps(*args: Any) -> None:
+        bound = signature.bind(*args).arguments
+        n_a, n_b, lo, hi = (int(bound[k]) for k in ("n_start", "n_stop", "lo", "hi"))
+        stepped = np.minimum(np.asarray(bound["active_dofs"][n_a:n_b]), hi) - lo
+        work["dof_steps"] += float(stepped.sum())
+        t = time.perf_counter()
+        kernel(*args)
+        work["stepping_s"] += time.perf_counter() - t
+
+    def kept_simulate(*args: Any, **kwargs: Any) -> Any:
+        work["catenary"].append(result := simulate(*args, **kwargs))
+        return result
+
+    models.dynamics.run_steps = counted_steps
+    models.assessment.simulate = kept_simulate
+    return work
 
 
 def one(spans: int, mode: str) -> dict[str, float]:
@@ -33,7 +71,8 @@ def one(spans: int, mode: str) -> dict[str, float]:
     import dataclasses
 
     from fatigue import preset_curve
-    from models.assessment import Assessment, Ensemble, FatigueSetup, TrainType, run_member
+    from models.assessment import Assessment, Ensemble, FatigueSetup, TrainType, run_member, selected_droppers
+    from models.dropper_line import LineWindow, dropper_windows
     from models.dynamics import SimulationSettings, window_lengths_m
     from models.pantograph import Train
     from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
@@ -52,6 +91,7 @@ def one(spans: int, mode: str) -> dict[str, float]:
         )
 
     run_member(assessment(3), 0, 0)  # the compiled kernels loaded (not timed)
+    work = instrument()
     spent = {"catenary": 0.0, "droppers": 0.0, "fatigue": 0.0}
     now = {"stage": "catenary", "since": 0.0}
 
@@ -62,11 +102,17 @@ def one(spans: int, mode: str) -> dict[str, float]:
         now["stage"], now["since"] = stage, t
 
     t0 = now["since"] = time.perf_counter()
-    run_member(assessment(spans), 0, 0, report=report)
+    a = assessment(spans)
+    run_member(a, 0, 0, report=report)
     report("end", 1.0)
     t1 = time.perf_counter()
+    (cat,) = work["catenary"]
+    start, end = dropper_windows(cat, selected_droppers(a), LineWindow())  # run_member's windows
     return {
         "spans": spans,
+        "dof_steps": work["dof_steps"],
+        "stepping_s": work["stepping_s"],
+        "dropper_s": float(np.sum(end - start)),
         "catenary_s": spent["catenary"],
         "droppers_s": spent["droppers"],
         "fatigue_s": spent["fatigue"],
@@ -137,6 +183,29 @@ def main() -> int:
                 f"{(r1['catenary_s'] - r0['catenary_s']) / added:.3f} s, droppers "
                 f"{(r1['droppers_s'] - r0['droppers_s']) / added:.3f} s), memory per added span "
                 f"{(r1['peak_mib'] - r0['peak_mib']) / added:.1f} MiB"
+            )
+    # the work behind the times: the catenary's DOF-steps and the droppers' simulated seconds per
+    # span, and the time per unit of it (constant if the implementation is linear in its work)
+    print(
+        f"{'mode':>9s} {'spans':>9s} {'DOF-steps':>12s} {'stepping':>9s} {'ns/DOF-st':>9s} {'set-up':>9s} "
+        f"{'dropper-s':>10s} {'ms/drop-s':>9s}   (per span: DOF-steps, set-up, dropper-seconds)"
+    )
+    for mode, rs in rows.items():
+        for r in rs:
+            n = r["spans"]
+            print(
+                f"{mode:>9s} {n:9.0f} {r['dof_steps'] / n / 1e6:11.1f}M {r['stepping_s']:8.2f}s "
+                f"{r['stepping_s'] / r['dof_steps'] * 1e9:9.2f} {(r['catenary_s'] - r['stepping_s']) / n:8.3f}s "
+                f"{r['dropper_s'] / n:9.2f}s {r['droppers_s'] / r['dropper_s'] * 1e3:9.1f}"
+            )
+        base = rs[0]
+        for r in rs[1:]:
+            ratio = {k: r[k] / r["spans"] / (base[k] / base["spans"]) for k in ("dof_steps", "dropper_s")}
+            print(
+                f"{mode}: {r['spans']:.0f} vs {base['spans']:.0f} spans: work per span: DOF-steps x "
+                f"{ratio['dof_steps']:.2f}, dropper-seconds x {ratio['dropper_s']:.2f}; time per unit of work: "
+                f"stepping x {r['stepping_s'] / r['dof_steps'] / (base['stepping_s'] / base['dof_steps']):.2f}, "
+                f"droppers x {r['droppers_s'] / r['dropper_s'] / (base['droppers_s'] / base['dropper_s']):.2f}"
             )
     if "full" in rows and "window" in rows:
         for f, w in zip(rows["full"], rows["window"], strict=True):
