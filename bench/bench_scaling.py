@@ -40,10 +40,10 @@ def instrument() -> dict[str, Any]:
     waves' front: ``run_steps``'s ``active_dofs``, ``lo``, ``hi``) and the time in its steps, and
     the catenary record the droppers' windows are cut from."""
     import models.assessment
-    import models.dynamics
+    import models.catenary_stepper
 
     work: dict[str, Any] = {"dof_steps": 0.0, "stepping_s": 0.0, "catenary": []}
-    kernel = models.dynamics.run_steps
+    kernel = models.catenary_stepper.run_steps
     signature = inspect.signature(kernel.py_func)
     simulate = models.assessment.simulate
 
@@ -60,7 +60,7 @@ def instrument() -> dict[str, Any]:
         work["catenary"].append(result := simulate(*args, **kwargs))
         return result
 
-    models.dynamics.run_steps = counted_steps
+    models.catenary_stepper.run_steps = counted_steps
     models.assessment.simulate = kept_simulate
     return work
 

@@ -1,6 +1,6 @@
 """Compiled time loop of the catenary-pantograph stepper (numba).
 
-:class:`models.dynamics._Stepper` prepares every array (factor, S^-1 columns, pantograph
+:class:`models.catenary_stepper._Stepper` prepares every array (factor, S^-1 columns, pantograph
 matrices) and the driver calls :func:`run_steps` over ranges of steps; this module holds only
 the arithmetic of a step:
 

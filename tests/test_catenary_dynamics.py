@@ -11,7 +11,8 @@ import scipy.sparse.linalg as spla
 
 from models.catenary import CatenaryModel, build_model
 from models.catenary_kernel import solve_local
-from models.dynamics import SimulationSettings, _Stepper, simulate
+from models.catenary_stepper import _Stepper
+from models.dynamics import SimulationSettings, simulate
 from models.fe import CW, dof
 from models.integrators import GeneralizedAlpha
 from models.line import Line, Wire
@@ -118,7 +119,8 @@ def reference_run(model: CatenaryModel, train: Train, settings: SimulationSettin
     x = np.zeros(n)
     x[:nf] = model.static.displacement_m[model.free]
     # pantograph static against the static wire, as the production code does
-    from models.dynamics import _initial_static, _pantograph_static, _static_contact_force
+    from models.catenary_stepper import _pantograph_static, _static_contact_force
+    from models.dynamics import _initial_static
 
     x[:nf] = _initial_static(model, train, np.array([start]), np.array([True]), k_c)
     idx, w = model.contact_vector(start)
@@ -234,10 +236,10 @@ def test_the_dropper_columns_from_windows_of_the_band_equal_the_full_solve() -> 
 
 
 def test_the_droppers_near_a_window_by_bisection_are_those_of_the_pass_over_every_dropper() -> None:
-    """A^T on windowed columns (:func:`models.dynamics._on_droppers`): with ascending clamp DOFs
+    """A^T on windowed columns (:func:`models.catenary_stepper._on_droppers`): with ascending clamp DOFs
     the droppers near a window are found by bisection; the rows equal the general pass's bit for
     bit, for windows inside, across, before and past the line's droppers."""
-    from models.dynamics import _on_droppers
+    from models.catenary_stepper import _on_droppers
 
     model = build_model(dataclasses.replace(EN50318_LINE, n_spans=4))
     mw, cw = model.dropper_mw, model.dropper_cw

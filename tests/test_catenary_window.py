@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
+import models.catenary_stepper as catenary_stepper
 import models.dynamics as dynamics
 from models.catenary import build_model
-from models.dynamics import SimulationSettings, _Stepper, simulate
+from models.catenary_stepper import _Stepper
+from models.dynamics import SimulationSettings, simulate
 from models.en50318 import evaluate
 from models.fe import CW, dof
 from models.line import Line, Wire
@@ -48,7 +50,7 @@ def _pulse_runs(edge: str, scale: float, monkeypatch: pytest.MonkeyPatch) -> tup
     positions = np.full((1, n_steps), 40.0 if edge == "ahead" else 240.0)
     window = (None, 100.0) if edge == "ahead" else (100.0, None)
     off = np.zeros((1, n_steps), bool)
-    monkeypatch.setattr(dynamics, "EDGE_IMPEDANCE_SCALE", scale)
+    monkeypatch.setattr(catenary_stepper, "EDGE_IMPEDANCE_SCALE", scale)
     _, full = stepper.run(x0, positions, off, cw_w, a0=a0)
     _, win = stepper.run(x0, positions, off, cw_w, a0=a0, window_m=window)
     x_edge = x_nodes[stepper.edge_node(140.0)]

@@ -9,12 +9,11 @@ import pytest
 import scipy.signal as sps
 
 from models.catenary import build_model
+from models.catenary_stepper import _static_contact_force, _Stepper
 from models.dynamics import (
     CatenaryResult,
     SimulationSettings,
     _initial_static,
-    _static_contact_force,
-    _Stepper,
     cached_model,
     section_settings,
     simulate,
