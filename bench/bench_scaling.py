@@ -32,6 +32,8 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+TOLERANCE = 0.20
+"""Issue 13's target: the time per span-passage constant within 20 % over the lines measured."""
 
 
 def instrument() -> dict[str, Any]:
@@ -214,6 +216,18 @@ def main() -> int:
                 f"{w['catenary_s'] / f['catenary_s']:.2f}, fatigue x {w['fatigue_s'] / f['fatigue_s']:.2f}, "
                 f"peak memory x {w['peak_mib'] / f['peak_mib']:.2f}"
             )
+    for mode, rs in rows.items():
+        if len(rs) < 2:
+            continue
+        per_span = [r["wall_s"] / r["spans"] for r in rs]
+        spread = max(per_span) / min(per_span)
+        tail = max(per_span[1:]) / min(per_span[1:]) if len(rs) > 2 else float("nan")
+        print(
+            f"target ({mode}): time per span constant within {TOLERANCE:.0%}: x {spread:.2f} over "
+            f"{rs[0]['spans']:.0f}-{rs[-1]['spans']:.0f} spans ({'met' if spread <= 1 + TOLERANCE else 'not met'}"
+            + (f"; x {tail:.2f} from {rs[1]['spans']:.0f} spans on" if len(rs) > 2 else "")
+            + ")"
+        )
     return 0
 
 
