@@ -36,6 +36,11 @@ TOLERANCE = 0.20
 """Issue 13's target: the time per span-passage constant within 20 % over the lines measured."""
 
 
+def ratio(r: dict[str, float], base: dict[str, float], key: str, per: str) -> float:
+    """r's ``key`` per unit of its ``per`` (spans, DOF-steps, ...) against the base line's."""
+    return r[key] / r[per] / (base[key] / base[per])
+
+
 def instrument() -> dict[str, Any]:
     """Count the work of the next passage (read-only wrappers in this child process): the
     catenary's DOF-steps (the free DOFs each step of the kernel works on, the block up to the
@@ -167,7 +172,7 @@ def main() -> int:
         base = rs[0]
 
         def per_span(r: dict[str, float], key: str, base: dict[str, float] = base) -> float:
-            return r[key] / r["spans"] / (base[key] / base["spans"])
+            return ratio(r, base, key, "spans")
 
         for r in rs[1:]:
             print(
@@ -202,12 +207,12 @@ def main() -> int:
             )
         base = rs[0]
         for r in rs[1:]:
-            ratio = {k: r[k] / r["spans"] / (base[k] / base["spans"]) for k in ("dof_steps", "dropper_s")}
             print(
                 f"{mode}: {r['spans']:.0f} vs {base['spans']:.0f} spans: work per span: DOF-steps x "
-                f"{ratio['dof_steps']:.2f}, dropper-seconds x {ratio['dropper_s']:.2f}; time per unit of work: "
-                f"stepping x {r['stepping_s'] / r['dof_steps'] / (base['stepping_s'] / base['dof_steps']):.2f}, "
-                f"droppers x {r['droppers_s'] / r['dropper_s'] / (base['droppers_s'] / base['dropper_s']):.2f}"
+                f"{ratio(r, base, 'dof_steps', 'spans'):.2f}, dropper-seconds x "
+                f"{ratio(r, base, 'dropper_s', 'spans'):.2f}; time per unit of work: stepping x "
+                f"{ratio(r, base, 'stepping_s', 'dof_steps'):.2f}, droppers x "
+                f"{ratio(r, base, 'droppers_s', 'dropper_s'):.2f}"
             )
     if "full" in rows and "window" in rows:
         for f, w in zip(rows["full"], rows["window"], strict=True):
