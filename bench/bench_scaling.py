@@ -9,7 +9,9 @@ Prints, per line, the wall time of the stages (one process, after the compiled k
 loaded), the time per span-passage and the process's peak resident memory; then the work behind
 those times (counted by read-only wrappers in the child): the catenary's DOF-steps (the free
 DOFs each step works on) and the time in its steps, its set-up, and the droppers' simulated
-seconds (their windows), each per span and per unit of work. The dropper and
+seconds (their windows), each per span and per unit of work; then the time of each span along
+the line (its steps, its droppers, their fatigue), which shows where a short line saves: a span
+costs what its place makes it cost (build-up, steady, run-out), whatever the line's length. The dropper and
 fatigue stages grow with the number of droppers; the catenary's steps grow with the line and so
 does the work of each step (the whole wire behind the pantograph keeps ringing, and the wire
 ahead of it is at rest only until the fastest waves get there); with the window a step works on
@@ -19,6 +21,7 @@ a block of constant length, so the cost per span is constant once the line is lo
 from __future__ import annotations
 
 import argparse
+import collections
 import inspect
 import itertools
 import json
@@ -48,11 +51,17 @@ def instrument() -> dict[str, Any]:
     the catenary record the droppers' windows are cut from."""
     import models.assessment
     import models.catenary_stepper
+    import models.dropper_line
 
-    work: dict[str, Any] = {"dof_steps": 0.0, "stepping_s": 0.0, "catenary": []}
+    work: dict[str, Any] = {"dof_steps": 0.0, "stepping_s": 0.0, "catenary": [], "chunks": []}
+    work["dropper_s"] = collections.defaultdict(float)  # line dropper index: seconds
+    work["fatigue_s"] = collections.defaultdict(float)
     kernel = models.catenary_stepper.run_steps
     signature = inspect.signature(kernel.py_func)
     simulate = models.assessment.simulate
+    one_dropper = models.dropper_line._simulate_one
+    statics = models.dropper_line._start_equilibria
+    fatigue = models.assessment.dropper_fatigue
 
     def counted_steps(*args: Any) -> None:
         bound = signature.bind(*args).arguments
@@ -61,24 +70,74 @@ def instrument() -> dict[str, Any]:
         work["dof_steps"] += float(stepped.sum())
         t = time.perf_counter()
         kernel(*args)
-        work["stepping_s"] += time.perf_counter() - t
+        work["stepping_s"] += (spent := time.perf_counter() - t)
+        work["chunks"].append((n_a, n_b, spent))
 
     def kept_simulate(*args: Any, **kwargs: Any) -> Any:
         work["catenary"].append(result := simulate(*args, **kwargs))
         return result
 
+    def timed_dropper(cat: Any, d: int, *args: Any) -> Any:
+        t = time.perf_counter()
+        out = one_dropper(cat, d, *args)
+        work["dropper_s"][int(d)] += time.perf_counter() - t
+        return out
+
+    def timed_statics(cat: Any, droppers: Any, *args: Any) -> Any:
+        t = time.perf_counter()
+        out = statics(cat, droppers, *args)
+        for d in droppers:  # one batch's starting statics: an equal share to each of its droppers
+            work["dropper_s"][int(d)] += (time.perf_counter() - t) / len(droppers)
+        return out
+
+    def timed_fatigue(fat: Any, cat: Any, mb: Any, k: int, d: int) -> Any:
+        t = time.perf_counter()
+        out = fatigue(fat, cat, mb, k, d)
+        work["fatigue_s"][int(d)] += time.perf_counter() - t
+        return out
+
     models.catenary_stepper.run_steps = counted_steps
     models.assessment.simulate = kept_simulate
+    models.dropper_line._simulate_one = timed_dropper
+    models.dropper_line._start_equilibria = timed_statics
+    models.assessment.dropper_fatigue = timed_fatigue
     return work
 
 
-def one(spans: int, mode: str) -> dict[str, float]:
+def along_the_line(work: dict[str, Any], spans: int) -> dict[str, list[float]]:
+    """The work's time by span [s]: the catenary's steps by the span the leading pantograph is
+    in (each chunk of steps by its middle step), the droppers' and their fatigue by the span the
+    dropper hangs in (its window's simulation and its share of the starting statics)."""
+    (cat,) = work["catenary"]
+    edges = cat.support_x_m[1:-1]  # span k (1..n) is [support k - 1, support k)
+    catenary = np.zeros(spans)
+    for n_a, n_b, spent in work["chunks"]:
+        x = cat.pantograph_position_m[0, (n_a + n_b) // 2]
+        catenary[int(np.searchsorted(edges, x, side="right"))] += spent
+    out = {"catenary": catenary.tolist()}
+    for key in ("dropper_s", "fatigue_s"):
+        by_span = np.zeros(spans)
+        for d, spent in work[key].items():
+            by_span[int(cat.dropper_span[d]) - 1] += spent
+        out[key.removesuffix("_s")] = by_span.tolist()
+    return out
+
+
+def one(spans: int, mode: str) -> dict[str, Any]:
     """One passage on an n-span line, in this process (``mode``: "full" or "window")."""
     sys.path.insert(0, str(ROOT))
     import dataclasses
 
     from fatigue import preset_curve
-    from models.assessment import Assessment, Ensemble, FatigueSetup, TrainType, run_member, selected_droppers
+    from models.assessment import (
+        Assessment,
+        Ensemble,
+        FatigueSetup,
+        TrainType,
+        edge_spans,
+        run_member,
+        selected_droppers,
+    )
     from models.dropper_line import LineWindow, dropper_windows
     from models.dynamics import SimulationSettings, window_lengths_m
     from models.pantograph import Train
@@ -125,7 +184,50 @@ def one(spans: int, mode: str) -> dict[str, float]:
         "fatigue_s": spent["fatigue"],
         "wall_s": t1 - t0,
         "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "along": along_the_line(work, spans),
+        "edge_spans": edge_spans(a),
     }
+
+
+def span_times(r: dict[str, Any]) -> np.ndarray:
+    """The time of each span-passage of a line [s]: its steps, droppers and their fatigue."""
+    return np.sum([r["along"][k] for k in ("catenary", "dropper", "fatigue")], axis=0)
+
+
+def print_along_the_line(rows: dict[str, list[dict[str, Any]]]) -> None:
+    """Where a longer line's time goes: the time of each span against its place on the line
+    (build-up, steady, run-out: ``models.assessment.edge_spans``), and a span of the short line
+    against the same span of the longest."""
+    print(
+        "time by span along the line [s]: the catenary's steps while the leading pantograph is in the "
+        "span, the span's droppers (windows, starting statics) and their fatigue (set-up apart)"
+    )
+    for mode, rs in rows.items():
+        for r in rs:
+            t = span_times(r)
+            n = len(t)
+            run_in, run_out = r["edge_spans"]
+            steady = t[run_in : n - run_out]
+            print(
+                f"{mode:>9s} {n:3d} spans: spans 1-{min(n, 10)}: "
+                + " ".join(f"{v:.3f}" for v in t[:10])
+                + f" | run-in {run_in}, run-out {run_out}; steady spans {run_in + 1}-{n - run_out}: "
+                + (f"mean {steady.mean():.3f} ({steady.min():.3f}-{steady.max():.3f})" if steady.size else "none")
+                + " | last 3: "
+                + " ".join(f"{v:.3f}" for v in t[-3:])
+                + f" | mean {t.mean():.3f}"
+            )
+        short, long_ = span_times(rs[0]), span_times(rs[-1])
+        k = len(short) - rs[-1]["edge_spans"][1]  # the short line's spans clear of its own run-out
+        if len(rs) > 1 and k > 0:
+            same = short[:k] / long_[:k]
+            print(
+                f"{mode}: spans 1-{k} of the {len(short)}-span line against the same spans of the "
+                f"{len(long_)}-span line: x {same.min():.2f}-{same.max():.2f} (all {short[:k].sum():.2f} s "
+                f"against {long_[:k].sum():.2f} s); the steady spans of the longest line cost "
+                f"x {long_[rs[-1]['edge_spans'][0] : len(long_) - rs[-1]['edge_spans'][1]].mean() / short.mean():.2f} "
+                f"the short line's mean span"
+            )
 
 
 def main() -> int:
@@ -144,7 +246,7 @@ def main() -> int:
         f"the fastest of {args.repeat} runs, the cases interleaved as the machine's load drifts)"
     )
     names = ("mode", "spans", "catenary", "droppers", "fatigue", "wall", "per span", "peak MiB")
-    best: dict[tuple[str, int], dict[str, float]] = {}
+    best: dict[tuple[str, int], dict[str, Any]] = {}
     for _ in range(args.repeat):
         for n in args.spans:
             for mode in args.modes:
@@ -159,7 +261,7 @@ def main() -> int:
                 if (mode, n) not in best or r["wall_s"] < best[mode, n]["wall_s"]:
                     best[mode, n] = r
     print(" ".join(f"{n:>9s}" for n in names))
-    rows: dict[str, list[dict[str, float]]] = {m: [] for m in args.modes}
+    rows: dict[str, list[dict[str, Any]]] = {m: [] for m in args.modes}
     for n in args.spans:
         for mode in args.modes:
             r = best[mode, n]
@@ -214,6 +316,7 @@ def main() -> int:
                 f"{ratio(r, base, 'stepping_s', 'dof_steps'):.2f}, droppers x "
                 f"{ratio(r, base, 'droppers_s', 'dropper_s'):.2f}"
             )
+    print_along_the_line(rows)
     if "full" in rows and "window" in rows:
         for f, w in zip(rows["full"], rows["window"], strict=True):
             print(
