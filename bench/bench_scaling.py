@@ -86,8 +86,9 @@ def instrument() -> dict[str, Any]:
     def timed_statics(cat: Any, droppers: Any, *args: Any) -> Any:
         t = time.perf_counter()
         out = statics(cat, droppers, *args)
-        for d in droppers:  # one batch's starting statics: an equal share to each of its droppers
-            work["dropper_s"][int(d)] += (time.perf_counter() - t) / len(droppers)
+        share = (time.perf_counter() - t) / len(droppers)  # one batch's statics, shared equally
+        for d in droppers:
+            work["dropper_s"][int(d)] += share
         return out
 
     def timed_fatigue(fat: Any, cat: Any, mb: Any, k: int, d: int) -> Any:
@@ -104,11 +105,11 @@ def instrument() -> dict[str, Any]:
     return work
 
 
-def along_the_line(work: dict[str, Any], spans: int) -> dict[str, list[float]]:
-    """The work's time by span [s]: the catenary's steps by the span the leading pantograph is
-    in (each chunk of steps by its middle step), the droppers' and their fatigue by the span the
-    dropper hangs in (its window's simulation and its share of the starting statics)."""
-    (cat,) = work["catenary"]
+def along_the_line(work: dict[str, Any], cat: Any, spans: int) -> dict[str, list[float]]:
+    """The work's time by span [s] on the passage's catenary record ``cat``: the catenary's steps
+    by the span the leading pantograph is in (each chunk of steps by its middle step), the
+    droppers' and their fatigue by the span the dropper hangs in (its window's simulation and its
+    share of the starting statics)."""
     edges = cat.support_x_m[1:-1]  # span k (1..n) is [support k - 1, support k)
     catenary = np.zeros(spans)
     for n_a, n_b, spent in work["chunks"]:
@@ -184,7 +185,7 @@ def one(spans: int, mode: str) -> dict[str, Any]:
         "fatigue_s": spent["fatigue"],
         "wall_s": t1 - t0,
         "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "along": along_the_line(work, spans),
+        "along": along_the_line(work, cat, spans),
         "edge_spans": edge_spans(a),
     }
 
@@ -192,6 +193,13 @@ def one(spans: int, mode: str) -> dict[str, Any]:
 def span_times(r: dict[str, Any]) -> np.ndarray:
     """The time of each span-passage of a line [s]: its steps, droppers and their fatigue."""
     return np.sum([r["along"][k] for k in ("catenary", "dropper", "fatigue")], axis=0)
+
+
+def steady(r: dict[str, Any]) -> np.ndarray:
+    """The span times of a line's steady spans (clear of its run-in and run-out)."""
+    t = span_times(r)
+    run_in, run_out = r["edge_spans"]
+    return t[run_in : len(t) - run_out]
 
 
 def print_along_the_line(rows: dict[str, list[dict[str, Any]]]) -> None:
@@ -207,25 +215,25 @@ def print_along_the_line(rows: dict[str, list[dict[str, Any]]]) -> None:
             t = span_times(r)
             n = len(t)
             run_in, run_out = r["edge_spans"]
-            steady = t[run_in : n - run_out]
+            mid = steady(r)
             print(
                 f"{mode:>9s} {n:3d} spans: spans 1-{min(n, 10)}: "
                 + " ".join(f"{v:.3f}" for v in t[:10])
                 + f" | run-in {run_in}, run-out {run_out}; steady spans {run_in + 1}-{n - run_out}: "
-                + (f"mean {steady.mean():.3f} ({steady.min():.3f}-{steady.max():.3f})" if steady.size else "none")
+                + (f"mean {mid.mean():.3f} ({mid.min():.3f}-{mid.max():.3f})" if mid.size else "none")
                 + " | last 3: "
                 + " ".join(f"{v:.3f}" for v in t[-3:])
                 + f" | mean {t.mean():.3f}"
             )
         short, long_ = span_times(rs[0]), span_times(rs[-1])
-        k = len(short) - rs[-1]["edge_spans"][1]  # the short line's spans clear of its own run-out
+        k = len(short) - rs[-1]["edge_spans"][1]  # the short line's spans clear of a full run-out
         if len(rs) > 1 and k > 0:
             same = short[:k] / long_[:k]
             print(
                 f"{mode}: spans 1-{k} of the {len(short)}-span line against the same spans of the "
                 f"{len(long_)}-span line: x {same.min():.2f}-{same.max():.2f} (all {short[:k].sum():.2f} s "
                 f"against {long_[:k].sum():.2f} s); the steady spans of the longest line cost "
-                f"x {long_[rs[-1]['edge_spans'][0] : len(long_) - rs[-1]['edge_spans'][1]].mean() / short.mean():.2f} "
+                f"x {steady(rs[-1]).mean() / short.mean():.2f} "
                 f"the short line's mean span"
             )
 
