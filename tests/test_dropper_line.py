@@ -156,8 +156,11 @@ def test_progress_is_reported_and_a_raising_callback_stops_the_run(catenary, wor
         if fraction > 0.1:
             raise Cancelled
 
+    # cancelled on every dropper of the whole passage: a run of many polls (about 1.4 s with two
+    # workers), so a poll the machine's load delays cannot land after the end (the 12 droppers of
+    # the short record take about three polls, and a late one had seen 1.0)
     with pytest.raises(Cancelled):
-        simulate_line(short, sel, clamps=EN50318_LINE, workers=workers, progress=cancel_early)
+        simulate_line(catenary, None, clamps=EN50318_LINE, workers=workers, progress=cancel_early)
     assert calls[-1] < 1.0  # it stopped before the end
 
 
