@@ -538,9 +538,12 @@ def dropper_fatigue(
             safety_factor_life=fat.safety_factor_life,
         )
     both = np.concatenate(forces)
-    fem = cat.dropper_force_n.row(d)
-    extremes = np.array([both.max(), both.min(), fem.max(), fem.min()])
-    return per_end, extremes, float(np.count_nonzero(fem <= 0.0) * cat.time_step_s)
+    # the FEM row's stored part and its two plateaus, not its n_steps samples (which would make
+    # this linear in the line per dropper, the fatigue stage quadratic)
+    fem, steps_of = cat.dropper_force_n.row_samples(d)
+    held = fem[steps_of > 0]
+    extremes = np.array([both.max(), both.min(), held.max(), held.min()])
+    return per_end, extremes, float(np.sum(steps_of[fem <= 0.0]) * cat.time_step_s)
 
 
 def moving_part(*histories: FloatArray | None) -> slice:

@@ -163,6 +163,18 @@ class SteppedRows(NDArrayOperatorsMixin):
             self.n_steps, self.start[idx], self.stop[idx], offset, values, self.before[idx], self.after[idx]
         )
 
+    def row_samples(self, i: int) -> tuple[FloatArray, IntArray]:
+        """Row i as its distinct parts with how many steps each holds: the stored samples (once
+        each), the value before them and the value after them (their plateaus' lengths; a
+        plateau of no steps has weight 0). Any statistic that ignores the order of the samples
+        (extremes, counts, sums) is exact on these, without the row's n_steps samples."""
+        s, e = int(self.start[i]), int(self.stop[i])
+        o = int(self.offset[i])
+        values = np.concatenate([[self.before[i]], self.values[o : o + e - s], [self.after[i]]])
+        weights = np.ones(values.size, dtype=np.int64)
+        weights[0], weights[-1] = s, self.n_steps - e
+        return values, weights
+
     def moving_steps(self, i: int) -> tuple[int, int]:
         """Row i's steps [first, stop) outside which it repeats its first or its last value, one
         sample of each plateau kept (the part rainflow needs to see)."""

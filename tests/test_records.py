@@ -73,6 +73,23 @@ def test_a_rows_moving_steps_hold_what_rainflow_sees() -> None:
                 assert moving_part(dense[i]) == slice(first, stop)
 
 
+def test_a_rows_samples_weigh_each_plateau_by_its_steps() -> None:
+    """row_samples(i): its values repeated by their weights are the dense row's multiset, so its
+    extremes, counts and sums are the dense row's exactly, over 300 random layouts (stored
+    ranges empty, whole, at either end)."""
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        m = int(rng.integers(1, 40))
+        rows, dense = random_rows(rng, m)
+        for i in range(6):
+            values, weights = rows.row_samples(i)
+            assert weights.sum() == m and np.all(weights >= 0)
+            assert np.array_equal(np.sort(np.repeat(values, weights)), np.sort(dense[i]))
+            held = values[weights > 0]
+            assert held.max() == dense[i].max() and held.min() == dense[i].min()
+            assert np.sum(weights[values <= 0.0]) == np.count_nonzero(dense[i] <= 0.0)
+
+
 @pytest.mark.slow
 def test_the_windowed_record_grows_with_the_line() -> None:
     """The documented window at 300 km/h on 20 and 40 spans: each dropper's record holds the
