@@ -21,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from models import dynamics
+from models import catenary_stepper, dynamics
 from models.dynamics import SimulationSettings
 from models.en50318 import check_ranges, run_reference
 from models.pantograph import Train
@@ -45,7 +45,7 @@ def main() -> int:
         walls, stages = [], []
         for _ in range(args.repeat):
             dynamics.cached_model.cache_clear()
-            dynamics._SHARED.clear()
+            catenary_stepper._SHARED.clear()  # the factor of a model and a step, shared between runs
             t0 = time.perf_counter()
             result, stats = run_reference(300, settings)
             walls.append(time.perf_counter() - t0)

@@ -17,6 +17,7 @@ import inspect
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,12 +35,14 @@ def time_passes(nf: int, calls: int) -> tuple[float, float]:
     buf, const = rng.random((2, 6, 2 * nf)), rng.random(2 * nf)
     cur, nxt = buf[0], buf[1]
     y, xs, vs, acc, q, pk = (cur[r, lo:hi] for r in range(6))
+    # typed as Any: its signature is that of the checkout being compared (see below)
+    backward: Any = backward_update
     if "nxt_lo" in inspect.signature(backward_update.py_func).parameters:
         state: tuple[object, ...] = (nxt, lo)
     else:  # the kernel before 2026-12-16 (for comparisons from a checkout of it): a view of the block
         state = (nxt[:, lo:hi],)
     rhs_forward(mu, const[lo:hi], q, vu, y, nf)  # compiled (not timed)
-    backward_update(vu, scale, y, 0.5, pk, xs, vs, acc, *state, combined, nf)
+    backward(vu, scale, y, 0.5, pk, xs, vs, acc, *state, combined, nf)
     fwd = bwd = np.inf
     for _ in range(5):
         t0 = time.perf_counter()
@@ -47,7 +50,7 @@ def time_passes(nf: int, calls: int) -> tuple[float, float]:
             rhs_forward(mu, const[lo:hi], q, vu, y, nf)
         t1 = time.perf_counter()
         for _ in range(calls):
-            backward_update(vu, scale, y, 0.5, pk, xs, vs, acc, *state, combined, nf)
+            backward(vu, scale, y, 0.5, pk, xs, vs, acc, *state, combined, nf)
         t2 = time.perf_counter()
         fwd, bwd = min(fwd, (t1 - t0) / calls), min(bwd, (t2 - t1) / calls)
     return fwd, bwd

@@ -97,11 +97,14 @@ def instrument() -> dict[str, Any]:
         work["fatigue_s"][int(d)] += time.perf_counter() - t
         return out
 
-    models.catenary_stepper.run_steps = counted_steps
-    models.assessment.simulate = kept_simulate
-    models.dropper_line._simulate_one = timed_dropper
-    models.dropper_line._start_equilibria = timed_statics
-    models.assessment.dropper_fatigue = timed_fatigue
+    for module, name, wrapper in (
+        (models.catenary_stepper, "run_steps", counted_steps),
+        (models.assessment, "simulate", kept_simulate),
+        (models.dropper_line, "_simulate_one", timed_dropper),
+        (models.dropper_line, "_start_equilibria", timed_statics),
+        (models.assessment, "dropper_fatigue", timed_fatigue),
+    ):
+        setattr(module, name, wrapper)
     return work
 
 
@@ -160,7 +163,7 @@ def one(spans: int, mode: str) -> dict[str, Any]:
     run_member(assessment(3), 0, 0)  # the compiled kernels loaded (not timed)
     work = instrument()
     spent = {"catenary": 0.0, "droppers": 0.0, "fatigue": 0.0}
-    now = {"stage": "catenary", "since": 0.0}
+    now: dict[str, Any] = {"stage": "catenary", "since": 0.0}
 
     def report(stage: str, fraction: float) -> None:
         """Time to each stage (the droppers are simulated and counted in groups, in turn)."""
@@ -335,9 +338,9 @@ def main() -> int:
     for mode, rs in rows.items():
         if len(rs) < 2:
             continue
-        per_span = [r["wall_s"] / r["spans"] for r in rs]
-        spread = max(per_span) / min(per_span)
-        tail = max(per_span[1:]) / min(per_span[1:]) if len(rs) > 2 else float("nan")
+        span_s = [r["wall_s"] / r["spans"] for r in rs]
+        spread = max(span_s) / min(span_s)
+        tail = max(span_s[1:]) / min(span_s[1:]) if len(rs) > 2 else float("nan")
         print(
             f"target ({mode}): time per span constant within {TOLERANCE:.0%}: x {spread:.2f} over "
             f"{rs[0]['spans']:.0f}-{rs[-1]['spans']:.0f} spans ({'met' if spread <= 1 + TOLERANCE else 'not met'}"

@@ -41,16 +41,29 @@ def section(n_spans: int) -> tuple[float, float]:
     return (first - 1) * span, last * span
 
 
+def resolve(length_m: float | str | None, rule_m: float) -> float | None:
+    """A window length given on the command line: metres, "rule" (the documented length) or None."""
+    if isinstance(length_m, str):
+        if length_m != "rule":
+            raise ValueError(f"a window length is metres or 'rule', got {length_m!r}")
+        return rule_m
+    return length_m
+
+
+def metres(length_m: float | None) -> str:
+    """A window length for the report (None: no edge on that side)."""
+    return "no edge" if length_m is None else f"{length_m:.0f} m"
+
+
 def compare(
     n_spans: int, kmh: float, behind: float | str | None, ahead: float | str | None, damage: bool, perturb: bool
 ) -> None:
     line = dataclasses.replace(EN50318_LINE, n_spans=n_spans)
     train = Train.single(kmh / 3.6, EN50318_PANTOGRAPH)
     rule_b, rule_a = window_lengths_m(line, train.speed_m_s)
-    behind = rule_b if behind == "rule" else behind
-    ahead = rule_a if ahead == "rule" else ahead
     full_s = SimulationSettings()
-    win_s = dataclasses.replace(full_s, window_behind_m=behind, window_ahead_m=ahead)
+    behind_m, ahead_m = resolve(behind, rule_b), resolve(ahead, rule_a)
+    win_s = dataclasses.replace(full_s, window_behind_m=behind_m, window_ahead_m=ahead_m)
     if perturb:  # the yardstick: the full line against itself at the converged step (0.75 ms)
         win_s = dataclasses.replace(full_s, time_step_s=0.75e-3)
     sec = section(n_spans)
@@ -63,7 +76,7 @@ def compare(
     what = (
         "full line at a 0.75 ms step instead of the window"
         if perturb
-        else f"window behind {behind:.0f} m / ahead {ahead:.0f} m"
+        else f"window behind {metres(behind_m)} / ahead {metres(ahead_m)}"
     )
     print(f"{n_spans} spans, {kmh:g} km/h, {what}; section {sec} m")
     print(f"  catenary wall: full {tf:.2f} s, window {tw:.2f} s")
@@ -138,12 +151,11 @@ def compare_ensembles(n_spans: int, kmh: float, behind: float | str | None, ahea
     line = dataclasses.replace(EN50318_LINE, n_spans=n_spans)
     train = Train.single(kmh / 3.6, EN50318_PANTOGRAPH)
     rule_b, rule_a = window_lengths_m(line, train.speed_m_s)
-    behind = rule_b if behind == "rule" else behind
-    ahead = rule_a if ahead == "rule" else ahead
+    behind_m, ahead_m = resolve(behind, rule_b), resolve(ahead, rule_a)
     runs = {}
     for name, s in (
         ("full", SimulationSettings()),
-        ("window", SimulationSettings(window_behind_m=behind, window_ahead_m=ahead)),  # type: ignore[arg-type]
+        ("window", SimulationSettings(window_behind_m=behind_m, window_ahead_m=ahead_m)),
     ):
         a = Assessment(
             line=line,
@@ -165,7 +177,7 @@ def compare_ensembles(n_spans: int, kmh: float, behind: float | str | None, ahea
     rel = np.abs(mean_w - mean_f) / mean_f
     z = np.abs(mean_w - mean_f) / se_f
     print(
-        f"{n_spans} spans, {kmh:g} km/h, window {behind:.0f} / {ahead:.0f} m, {k} paired passages, the "
+        f"{n_spans} spans, {kmh:g} km/h, window {metres(behind_m)} / {metres(ahead_m)}, {k} paired passages, the "
         f"{keep.sum()} droppers of spans {run_in + 1}-{n_spans - run_out}:"
     )
     print(
