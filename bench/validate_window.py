@@ -87,9 +87,10 @@ def compare(
         df = np.abs(rw.dropper_force_n - rf.dropper_force_n)
         span = rf.dropper_span
         inner = (span > 11) & (span <= n_spans - 3)
+        steady = f"{df[inner].max():.2f} N (spans 12-{n_spans - 3})" if inner.any() else "no steady spans (under 15)"
         print(
-            f"  dropper FEM force, largest difference: {df.max():.2f} N (all), {df[inner].max():.2f} N "
-            f"(spans 12-{n_spans - 3}); largest force {rf.dropper_force_n.max():.0f} N"
+            f"  dropper FEM force, largest difference: {df.max():.2f} N (all), {steady}; "
+            f"largest force {rf.dropper_force_n.max():.0f} N"
         )
     if rw.time_s.size == rf.time_s.size:
         dc = np.abs(rw.contact_force_n - rf.contact_force_n)
