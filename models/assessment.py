@@ -63,6 +63,7 @@ from .dynamics import (
 from .en50318 import IDEAL_20_HZ, ContactForceFilter, evaluate
 from .line import Line, require, require_at_most, require_finite, require_non_negative, require_positive
 from .pantograph import Train
+from .records import SteppedRows, moving_block, row_from_moving
 from .simulation import spans_section_m
 
 FloatArray = npt.NDArray[np.float64]
@@ -607,16 +608,21 @@ def passage_arrays(
     critical_end: list[str],
 ) -> dict[str, npt.NDArray[Any]]:
     """One passage's histories for plots and the dropper detail (float32 where long); ``mb`` the
-    droppers' :func:`multibody_part` (:func:`join_parts` of the groups)."""
+    droppers' :func:`multibody_part` (:func:`join_parts` of the groups). The FEM force of each
+    dropper and the uplift at each support are kept over their moving steps only
+    (:data:`WINDOWED`, :func:`models.records.moving_block`; a whole row: :func:`passage_row`), so
+    that the passage's arrays grow with the line, not with its square."""
     offsets = np.cumsum([0] + [c[0].size for c in cycles]).astype(np.int64)
+    fem = windowed_arrays("fem_force_n", cat.dropper_force_n, idx)
+    uplift = windowed_arrays("support_uplift_m", cat.support_uplift_m, np.arange(len(cat.support_uplift_m)))
     return {
         "time_s": cat.time_s,
         "pantograph_position_m": cat.pantograph_position_m,
         "contact_force_n": cat.contact_force_n.astype(np.float32),
         "support_x_m": cat.support_x_m,
-        "support_uplift_m": cat.support_uplift_m.astype(np.float32),
+        **uplift,
         "dropper_index": idx,
-        "fem_force_n": cat.dropper_force_n.block(idx, dtype=np.float32),
+        **fem,
         **mb,
         "cycle_ranges": np.concatenate([c[0] for c in cycles]) if cycles else np.zeros(0),
         "cycle_means": np.concatenate([c[1] for c in cycles]) if cycles else np.zeros(0),
@@ -624,6 +630,32 @@ def passage_arrays(
         "cycle_offsets": offsets,
         "critical_end": np.asarray(critical_end, dtype="U6"),
     }
+
+
+WINDOWED = ("fem_force_n", "support_uplift_m")
+"""The histories :func:`passage_arrays` keeps over each row's moving steps, as three arrays each:
+``<name>_window`` (rows x widest, float32, NaN past a row's samples), ``<name>_first_step`` (the
+step of a row's first sample) and ``<name>_samples`` (how many); before its first sample a row
+holds that sample's value, after its last that one's."""
+
+
+def windowed_arrays(name: str, rows: SteppedRows, idx: npt.ArrayLike) -> dict[str, npt.NDArray[Any]]:
+    """Rows ``idx`` of ``rows`` as the three arrays of :data:`WINDOWED` named after ``name``."""
+    first, count, samples = moving_block(rows, idx)
+    return {f"{name}_window": samples, f"{name}_first_step": first, f"{name}_samples": count}
+
+
+def passage_row(arrays: dict[str, npt.NDArray[Any]], name: str, j: int) -> npt.NDArray[Any]:
+    """Row j of the history ``name`` (:data:`WINDOWED`) over every step of the passage, from
+    :func:`passage_arrays`' arrays (or from the dense array of results stored before 2026-12-17)."""
+    if name in arrays:
+        return arrays[name][j]
+    return row_from_moving(
+        int(arrays[f"{name}_first_step"][j]),
+        int(arrays[f"{name}_samples"][j]),
+        arrays[f"{name}_window"][j],
+        int(arrays["time_s"].size),
+    )
 
 
 # --------------------------------------------------------------------------------------------

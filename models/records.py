@@ -215,6 +215,33 @@ def derived(
     return SteppedRows(ref.n_steps, ref.start, ref.stop, start_offsets(ref.stop - ref.start), values, before, after)
 
 
+def moving_block(rows: SteppedRows, idx: npt.ArrayLike) -> tuple[IntArray, IntArray, npt.NDArray[np.float32]]:
+    """Rows ``idx`` over their moving steps only (:meth:`SteppedRows.moving_steps`: outside them a
+    row repeats its first or its last value), float32, one row each, padded with NaN to the widest:
+    (first step, number of samples, samples). A constant row keeps one sample. With a stepping
+    window the width is about the time the block holds a row, whatever the line's length, so the
+    block grows with the line, not with its square as the dense rows do. :func:`row_from_moving`
+    gives a row back."""
+    rows_idx = np.asarray(idx, dtype=np.int64).reshape(-1)
+    spans = [rows.moving_steps(int(i)) for i in rows_idx]
+    first = np.array([a if b > a else 0 for a, b in spans], dtype=np.int64)
+    count = np.array([b - a if b > a else 1 for a, b in spans], dtype=np.int64)
+    out = np.full((rows_idx.size, int(count.max()) if rows_idx.size else 0), np.nan, dtype=np.float32)
+    for r, i in enumerate(rows_idx):
+        out[r, : count[r]] = rows.row(int(i), int(first[r]), int(first[r] + count[r]))
+    return first, count, out
+
+
+def row_from_moving(first: int, count: int, samples: npt.NDArray[Any], n_steps: int) -> npt.NDArray[Any]:
+    """A row of :func:`moving_block` over all n_steps steps: its first sample before ``first``, its
+    last from ``first + count`` on (exactly the dense row, in the samples' dtype)."""
+    out = np.empty(n_steps, dtype=samples.dtype)
+    out[:first] = samples[0]
+    out[first : first + count] = samples[:count]
+    out[first + count :] = samples[count - 1]
+    return out
+
+
 def start_offsets(lengths: npt.ArrayLike) -> IntArray:
     """Where each of consecutive parts of these lengths starts in their concatenation."""
     sizes = np.asarray(lengths, dtype=np.int64)

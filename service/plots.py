@@ -13,6 +13,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import numpy.typing as npt
 
+from models.assessment import passage_row
+
 
 def _png(fig: Any) -> bytes:
     buf = io.BytesIO()
@@ -79,7 +81,7 @@ def dropper_force(arr: dict[str, npt.NDArray[Any]], table: list[dict[str, Any]],
     fig, ax = plt.subplots(figsize=(10, 3.6))
     n_valid = int(arr["mb_samples"][j])
     t = arr["mb_time_s"][j][:n_valid]
-    ax.plot(arr["time_s"], arr["fem_force_n"][j], color="0.4", lw=1.2, label="FEM tension-only spring")
+    ax.plot(arr["time_s"], passage_row(arr, "fem_force_n", j), color="0.4", lw=1.2, label="FEM tension-only spring")
     ax.plot(t, arr["mb_bottom_force_n"][j][:n_valid], lw=0.8, label="multibody, bottom (CW clamp)")
     ax.plot(t, arr["mb_top_force_n"][j][:n_valid], lw=0.6, alpha=0.8, label="multibody, top (MW clamp)")
     pad = 0.25 * (t[-1] - t[0])

@@ -13,7 +13,16 @@ import pytest
 
 from fatigue import preset_curve
 from models import assessment as assessment_module
-from models.assessment import Assessment, Ensemble, FatigueSetup, TrainType, member_draws, run_member
+from models.assessment import (
+    WINDOWED,
+    Assessment,
+    Ensemble,
+    FatigueSetup,
+    TrainType,
+    member_draws,
+    passage_row,
+    run_member,
+)
 from models.dynamics import SimulationSettings, fastest_wave_speed_m_s, window_lengths_m
 from models.elasticity import comparison_lines
 from models.pantograph import Train
@@ -114,5 +123,35 @@ def test_a_passage_counts_its_droppers_in_groups_bit_for_bit(monkeypatch: pytest
             np.testing.assert_array_equal(g[key][j, :n], h[key][j, :n], err_msg=key)
         valid = ~np.isnan(h["lateral_m"][j, :, 0])
         np.testing.assert_array_equal(g["lateral_m"][j][valid], h["lateral_m"][j][valid])
-    for key in ("fem_force_n", "node_arc_m", "cycle_ranges", "cycle_counts", "cycle_offsets", "critical_end"):
+    windowed = [f"{name}_{part}" for name in WINDOWED for part in ("window", "first_step", "samples")]
+    for key in (*windowed, "node_arc_m", "cycle_ranges", "cycle_counts", "cycle_offsets", "critical_end"):
         np.testing.assert_array_equal(g[key], h[key], err_msg=key)
+
+
+def test_the_representative_passage_keeps_histories_that_grow_with_the_line() -> None:
+    """With the window, each dropper's FEM force and each support's uplift are kept over their
+    moving steps only: on 48 spans (coarse steps, four droppers spread along) no wider than the
+    time the block holds a point, (behind + ahead) / v plus a move of the block at each end,
+    whatever the line's length (the dense rows were the whole passage). Each whole row read back
+    has the passage's steps and the member's FEM extremes (found from the record, not from these
+    arrays); results stored with the dense rows read as they did."""
+    n = 48
+    ids = ("2-5", f"{n // 2}-1", f"{n // 2}-5", f"{n - 1}-9")
+    a = dataclasses.replace(_assessment(n, True), dropper_ids=ids)
+    m = run_member(a, 0, 0, keep_histories=True)
+    h = m.histories
+    assert h is not None and not set(WINDOWED) & set(h)
+    behind, ahead = window_lengths_m(a.line, m.speed_m_s)
+    held = (behind + ahead) / m.speed_m_s / COARSE.time_step_s + 2 * 512
+    for name in WINDOWED:
+        assert h[f"{name}_window"].shape[1] <= held < 0.6 * h["time_s"].size, name
+    assert h["support_uplift_m_window"].shape[0] == n + 1 and h["fem_force_n_window"].shape[0] == len(ids)
+    for j in range(len(ids)):
+        row = passage_row(h, "fem_force_n", j)
+        assert row.shape == h["time_s"].shape and row.dtype == np.float32
+        assert row.max() == np.float32(m.fem_max_force_n[j]) and row.min() == np.float32(m.fem_min_force_n[j])
+        np.testing.assert_array_equal(
+            passage_row({"fem_force_n": row[None, :].repeat(j + 1, 0)}, "fem_force_n", j), row
+        )
+    uplift = passage_row(h, "support_uplift_m", n // 2)
+    assert uplift.shape == h["time_s"].shape and uplift[0] == 0.0 < uplift.max()  # static, then lifted

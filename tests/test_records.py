@@ -13,7 +13,7 @@ from models.assessment import moving_part
 from models.dynamics import SimulationSettings, simulate, window_lengths_m
 from models.pantograph import Train
 from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
-from models.records import SteppedRows, derived
+from models.records import SteppedRows, derived, moving_block, row_from_moving
 
 
 def random_rows(rng: np.random.Generator, n_steps: int) -> tuple[SteppedRows, np.ndarray]:
@@ -88,6 +88,24 @@ def test_a_rows_samples_weigh_each_plateau_by_its_steps() -> None:
             held = values[weights > 0]
             assert held.max() == dense[i].max() and held.min() == dense[i].min()
             assert np.sum(weights[values <= 0.0]) == np.count_nonzero(dense[i] <= 0.0)
+
+
+def test_rows_kept_over_their_moving_steps_give_the_dense_rows_back() -> None:
+    """moving_block then row_from_moving: every row exactly the dense row in float32, over 300
+    random layouts (constant rows, stored ranges empty, whole, at either end); the block is no
+    wider than the widest moving part."""
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        m = int(rng.integers(1, 40))
+        rows, dense = random_rows(rng, m)
+        some = rng.permutation(6)[: int(rng.integers(1, 7))]
+        first, count, block = moving_block(rows, some)
+        widest = max(max(b - a, 1) for a, b in (rows.moving_steps(int(i)) for i in some))
+        assert block.dtype == np.float32 and block.shape == (some.size, widest)
+        for r, i in enumerate(some):
+            back = row_from_moving(int(first[r]), int(count[r]), block[r], m)
+            assert np.array_equal(back, dense[i].astype(np.float32))
+            assert np.all(np.isnan(block[r, count[r] :]))
 
 
 @pytest.mark.slow

@@ -100,6 +100,18 @@ def test_the_arrays_as_npz(finished: tuple[TestClient, str]) -> None:
         damage: Any = arrays["member_damage"]
         assert damage.shape == (1, 2, 9, 2)  # train types, members, droppers, ends
         assert "contact_force_n" in arrays.files and "time_s" in arrays.files
+        kept = {k: arrays[k] for k in arrays.files}
+    # each dropper's FEM force over its moving steps; the detail reads the whole row back from them
+    assert kept["fem_force_n_window"].shape[0] == 9 and "fem_force_n" not in kept
+    table = c.get(f"/v1/assessments/{job}/droppers").json()
+    for j in (0, 4, 8):
+        detail = c.get(f"/v1/assessments/{job}/droppers/{table[j]['id']}", params={"max_points": 200_000}).json()
+        assert detail["fem_time_s"] == kept["time_s"].tolist()
+        first, count = int(kept["fem_force_n_first_step"][j]), int(kept["fem_force_n_samples"][j])
+        fem = np.asarray(detail["fem_force_n"])
+        np.testing.assert_array_equal(fem[first : first + count], kept["fem_force_n_window"][j, :count])
+        assert np.all(fem[:first] == fem[first]) and np.all(fem[first + count :] == fem[first + count - 1])
+        assert fem.max() <= np.float32(table[j]["fem_max_force_n"])  # member 0's, of the members' highest
     again = c.get(f"/v1/assessments/{job}/arrays.npz", headers={"If-None-Match": r.headers["etag"]})
     assert again.status_code == 304
 

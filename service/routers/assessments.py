@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, HTTPException, Query, Request, Response
 
+from models.assessment import passage_row
 from models.line import Line
 from models.pantograph import Train
 
@@ -237,6 +238,15 @@ def export_droppers(job_id: str, store: StoreDep, request: Request) -> Response:
     "/{job_id}/arrays.npz",
     operation_id="exportArrays",
     summary="Every stored array of the job (histories, cycles, every member's damage) as NumPy NPZ",
+    description=(
+        "The representative passage's histories: `time_s`, the contact force, each dropper's multibody "
+        "window (`mb_*`, `mb_samples` valid samples each). The FEM force of each dropper and the uplift at "
+        "each support are kept over their moving steps only, as `fem_force_n_window` / "
+        "`support_uplift_m_window` (rows x widest, float32, NaN past a row's samples) with "
+        "`<name>_first_step` (the step of a row's first sample) and `<name>_samples`: before its first "
+        "sample a row holds that sample's value, after its last that one's (so the file grows with the "
+        "line, not with its square). Then the cycles and `member_damage` (train types x members x droppers x ends)."
+    ),
     response_class=Response,
     responses={200: {"content": {"application/octet-stream": {}}}},
 )
@@ -332,7 +342,7 @@ def get_dropper(
         top_moment_nm=arr["mb_top_moment_nm"][j, :n_valid:step].astype(float).tolist(),
         bottom_moment_nm=arr["mb_bottom_moment_nm"][j, :n_valid:step].astype(float).tolist(),
         fem_time_s=fem_t[::fstep].tolist(),
-        fem_force_n=arr["fem_force_n"][j, ::fstep].astype(float).tolist(),
+        fem_force_n=passage_row(arr, "fem_force_n", j)[::fstep].astype(float).tolist(),
         cycles={
             "ranges": arr["cycle_ranges"][lo:hi].tolist(),
             "means": arr["cycle_means"][lo:hi].tolist(),
