@@ -42,12 +42,8 @@ def section(n_spans: int) -> tuple[float, float]:
 
 
 def resolve(length_m: float | str | None, rule_m: float) -> float | None:
-    """A window length given on the command line: metres, "rule" (the documented length) or None."""
-    if isinstance(length_m, str):
-        if length_m != "rule":
-            raise ValueError(f"a window length is metres or 'rule', got {length_m!r}")
-        return rule_m
-    return length_m
+    """A window length as :func:`_length` parsed it: metres, None, or "rule" (the documented length)."""
+    return rule_m if isinstance(length_m, str) else length_m
 
 
 def metres(length_m: float | None) -> str:

@@ -223,12 +223,12 @@ def moving_block(rows: SteppedRows, idx: npt.ArrayLike) -> tuple[IntArray, IntAr
     block grows with the line, not with its square as the dense rows do. :func:`row_from_moving`
     gives a row back."""
     rows_idx = np.asarray(idx, dtype=np.int64).reshape(-1)
-    spans = [rows.moving_steps(int(i)) for i in rows_idx]
-    first = np.array([a if b > a else 0 for a, b in spans], dtype=np.int64)
-    count = np.array([b - a if b > a else 1 for a, b in spans], dtype=np.int64)
+    moving = [rows.moving_steps(int(i)) for i in rows_idx]
+    spans = np.array([(a, b) if b > a else (0, 1) for a, b in moving], dtype=np.int64).reshape(-1, 2)
+    first, count = spans[:, 0], spans[:, 1] - spans[:, 0]
     out = np.full((rows_idx.size, int(count.max()) if rows_idx.size else 0), np.nan, dtype=np.float32)
-    for r, i in enumerate(rows_idx):
-        out[r, : count[r]] = rows.row(int(i), int(first[r]), int(first[r] + count[r]))
+    for r, (i, (a, b)) in enumerate(zip(rows_idx, spans, strict=True)):
+        out[r, : b - a] = rows.row(int(i), int(a), int(b))
     return first, count, out
 
 
