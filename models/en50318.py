@@ -23,7 +23,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import scipy.signal as sps
 
 from .dynamics import CatenaryResult, SimulationSettings, simulate
 from .fe import FloatArray
@@ -148,6 +147,10 @@ class ContactForceFilter:
             "cutoff_hz",
             f"must be below the Nyquist frequency {0.5 * fs:g} Hz of the run's time step, got {self.cutoff_hz:g}",
         )
+        # imported here: scipy.signal takes about 0.6 s to import, half of the start of every
+        # spawned member process, and only this optional filter needs it
+        import scipy.signal as sps
+
         sos = sps.butter(self.order, self.cutoff_hz, btype="lowpass", fs=fs, output="sos")
         if self.phase == "zero":
             padlen = 3 * (2 * sos.shape[0] + 1)  # sosfiltfilt's default; shorter signals are refused
