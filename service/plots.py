@@ -1,4 +1,10 @@
-"""PNG plots of a stored assessment (matplotlib, Agg backend, no display needed)."""
+"""PNG plots of a stored assessment (matplotlib's Agg canvas, no display needed).
+
+Each plot is its own :class:`matplotlib.figure.Figure`, not a pyplot figure: pyplot keeps global
+state (its list of open figures), which concurrent requests in the server's thread pool would
+share, and matplotlib's guide for web servers advises against it
+(https://matplotlib.org/stable/gallery/user_interfaces/web_application_server_sgskip.html).
+"""
 
 from __future__ import annotations
 
@@ -7,25 +13,29 @@ from collections.abc import Sequence
 from typing import Any
 
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import numpy.typing as npt
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
 from models.assessment import passage_row
 
 
-def _png(fig: Any) -> bytes:
+def _figure(height_in: float) -> tuple[Figure, Axes]:
+    """A 10-inch-wide figure of its own (no pyplot state) and its one axes."""
+    fig = Figure(figsize=(10, height_in))
+    return fig, fig.subplots()
+
+
+def _png(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
     return buf.getvalue()
 
 
 def contact_force(arr: dict[str, npt.NDArray[Any]], sections_m: Sequence[Sequence[float]] = ()) -> bytes:
     """Every pantograph's contact force along the line; ``sections_m`` (analysis sections) shaded."""
-    fig, ax = plt.subplots(figsize=(10, 3.6))
+    fig, ax = _figure(3.6)
     for i, (start, end) in enumerate(sections_m):
         ax.axvspan(start, end, color="C1", alpha=0.08, lw=0, zorder=0, label="analysis section" if i == 0 else None)
     for p in range(arr["contact_force_n"].shape[0]):
@@ -44,11 +54,11 @@ def contact_force(arr: dict[str, npt.NDArray[Any]], sections_m: Sequence[Sequenc
 
 def support_uplift(arr: dict[str, npt.NDArray[Any]]) -> bytes:
     """The contact wire's uplift at every support against time, the pantographs' passages marked."""
-    fig, ax = plt.subplots(figsize=(10, 3.6))
+    fig, ax = _figure(3.6)
     t = arr["time_s"]
     uplift_mm = 1e3 * np.asarray(arr["support_uplift_m"], dtype=float)
     for k, x in enumerate(arr["support_x_m"]):
-        ax.plot(t, uplift_mm[k], lw=0.6, color=plt.get_cmap("viridis")(k / max(1, uplift_mm.shape[0] - 1)))
+        ax.plot(t, uplift_mm[k], lw=0.6, color=matplotlib.colormaps["viridis"](k / max(1, uplift_mm.shape[0] - 1)))
         lead = arr["pantograph_position_m"][0]
         i = int(np.searchsorted(lead, x)) if lead[-1] >= x else None
         if i is not None and i < t.size:
@@ -61,7 +71,7 @@ def support_uplift(arr: dict[str, npt.NDArray[Any]]) -> bytes:
 
 def dropper_force_envelope(arr: dict[str, npt.NDArray[Any]]) -> bytes:
     """Every dropper's least, static and greatest force over the run, along the line (0: slack)."""
-    fig, ax = plt.subplots(figsize=(10, 3.6))
+    fig, ax = _figure(3.6)
     force = np.asarray(arr["dropper_force_n"], dtype=float)
     x = np.asarray(arr["dropper_x_m"], dtype=float)
     ax.vlines(x, force.min(axis=1), force.max(axis=1), color="C0", lw=1.2, label="least to greatest")
@@ -78,7 +88,7 @@ def dropper_force_envelope(arr: dict[str, npt.NDArray[Any]]) -> bytes:
 
 
 def dropper_force(arr: dict[str, npt.NDArray[Any]], table: list[dict[str, Any]], j: int) -> bytes:
-    fig, ax = plt.subplots(figsize=(10, 3.6))
+    fig, ax = _figure(3.6)
     n_valid = int(arr["mb_samples"][j])
     t = arr["mb_time_s"][j][:n_valid]
     ax.plot(arr["time_s"], passage_row(arr, "fem_force_n", j), color="0.4", lw=1.2, label="FEM tension-only spring")
@@ -95,7 +105,7 @@ def dropper_force(arr: dict[str, npt.NDArray[Any]], table: list[dict[str, Any]],
 
 
 def dropper_sideways(arr: dict[str, npt.NDArray[Any]], table: list[dict[str, Any]], j: int) -> bytes:
-    fig, ax = plt.subplots(figsize=(10, 3.6))
+    fig, ax = _figure(3.6)
     valid = ~np.isnan(arr["lateral_time_s"][j])
     lat = 1000.0 * arr["lateral_m"][j][valid]
     t = arr["lateral_time_s"][j][valid]
@@ -117,7 +127,7 @@ def _years(values: list[float | None]) -> npt.NDArray[np.float64]:
 def life(table: list[dict[str, Any]]) -> bytes:
     """Expected life along the line, with the members' P10-P90 band and the 95 % interval of the
     expected life; run-in and run-out droppers shaded."""
-    fig, ax = plt.subplots(figsize=(10, 4.0))
+    fig, ax = _figure(4.0)
     x = np.array([r["position_m"] for r in table])
     years = _years([r["life_years"] for r in table])
     p10 = _years([r["life_years_p10"] for r in table])
