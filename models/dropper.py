@@ -92,7 +92,8 @@ class DropperResult:
     """(n_droppers, n_out) height of the top node (the messenger-wire clamp)."""
     bottom_height_m: FloatArray
     lateral_time_s: FloatArray
-    """(n_droppers, n_lateral)."""
+    """(n_droppers, n_lateral) time of each sideways sample; NaN past a dropper's own samples (a
+    batch is as wide as its longest window), as in ``lateral_m``."""
     lateral_m: FloatArray
     """(n_droppers, n_lateral, n_segments + 1) sideways displacement of every node."""
     node_arc_m: FloatArray
@@ -367,8 +368,9 @@ def assemble(
         values[:, b, :k] = r.values[:, : len(RECORDED)].T
         extremes[:, b, :k] = np.transpose(r.extremes[:, :, : len(RECORDED)], (2, 0, 1))
         heights[:, b, :k] = r.heights.T
-        lateral[b, : r.lateral.shape[0]] = r.lateral
-        lat_t[b] = start[b] + np.arange(n_lat) * r.k_lat * out_step
+        k_lat = r.lateral.shape[0]
+        lateral[b, :k_lat] = r.lateral
+        lat_t[b, :k_lat] = start[b] + np.arange(k_lat) * r.k_lat * out_step  # NaN past them, as lateral
     time_s = start[:, None] + np.arange(n_out)[None, :] * out_step
     n_samples = np.array([r.values.shape[0] for r in runs], dtype=np.int64)
     return DropperResult(

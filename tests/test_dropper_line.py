@@ -130,6 +130,12 @@ def test_a_dropper_alone_equals_the_same_dropper_in_any_batch(catenary, line) ->
         assert int(batch.n_samples[k]) == n and batch.time_step_s[k] == alone.time_step_s[0]
         for name in ("top_force_extremes_n", "bottom_force_extremes_n", "top_moment_extremes_nm", "top_height_m"):
             assert np.array_equal(getattr(batch, name)[k, :n], getattr(alone, name)[0, :n]), (d, name)
+        # the sideways record: the dropper's own samples, and their times, NaN past them (in a
+        # batch the arrays are as wide as its longest window)
+        n_lat = alone.lateral_time_s.shape[1]
+        assert np.array_equal(batch.lateral_time_s[k, :n_lat], alone.lateral_time_s[0]), d
+        assert np.array_equal(batch.lateral_m[k, :n_lat], alone.lateral_m[0]), d
+        assert np.all(np.isnan(batch.lateral_time_s[k, n_lat:])) and np.all(np.isnan(batch.lateral_m[k, n_lat:])), d
     assert np.unique(batch.time_step_s).size > 1  # droppers of different lengths step differently
 
 
