@@ -78,7 +78,8 @@ class DropperResult:
     """
 
     time_s: FloatArray
-    """(n_droppers, n_out) absolute time of each sample."""
+    """(n_droppers, n_out) absolute time of each sample; the grid runs on past a dropper's
+    ``n_samples``, where its samples are NaN."""
     top_force_n: FloatArray
     bottom_force_n: FloatArray
     top_moment_nm: FloatArray
