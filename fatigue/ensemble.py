@@ -10,6 +10,8 @@ each of its two end fittings) the members give damages D[t, k, j] per passage. T
     expected damage per year                Y   = sum_t n_t d_t
     its standard error                      SE  = sqrt(sum_t n_t^2 s_t^2 / K)   (s_t: member std)
     life (from the mean)                    L   = 1 / (gamma_life Y)
+    its 95 % interval                       1 / (gamma_life (Y +- t SE)), t Student's 97.5 %
+                                            quantile at the SE's degrees of freedom
     member life                             L_k = 1 / (gamma_life sum_t n_t D[t, k, j])
 
 The member lives are the lives of a line on which every passage of each type were its member
@@ -27,13 +29,22 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.special import stdtrit
 
 from ._validation import check_at_least, check_positive
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["EnsembleLives", "RemainingLife", "ensemble_lives", "mean_and_se", "remaining_life"]
+__all__ = [
+    "EnsembleLives",
+    "RemainingLife",
+    "combined_degrees_of_freedom",
+    "ensemble_lives",
+    "mean_and_se",
+    "remaining_life",
+    "se_degrees_of_freedom",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,10 +60,16 @@ class EnsembleLives:
     damage_per_year: FloatArray
     """Expected damage per year, Y = sum_t n_t d_t."""
     damage_per_year_se: FloatArray
+    """Its standard error, SE = sqrt(sum_t n_t^2 SE_t^2)."""
+    damage_per_year_dof: FloatArray
+    """The degrees of freedom of SE (:func:`combined_degrees_of_freedom`): those of the 95 %
+    interval's Student-t quantile."""
     life_years: FloatArray
     """1 / (gamma_life Y); inf for no damage."""
     life_years_ci95: FloatArray
-    """(droppers, 2): the life at Y + 1.96 SE and at Y - 1.96 SE (inf where that is <= 0)."""
+    """(droppers, 2): the life at Y + t SE and at Y - t SE (inf where that is <= 0), t the 97.5 %
+    quantile of Student's t at ``damage_per_year_dof`` degrees of freedom (1.96 for many members,
+    2.16 for 16 members with two controls, 12.7 for two members)."""
     member_life_years: FloatArray
     """(members, droppers) L_k."""
     life_years_p10: FloatArray
@@ -70,6 +87,30 @@ def _life(damage_per_year: FloatArray, gamma: float) -> FloatArray:
         return np.where(damage_per_year > 0, 1.0 / (gamma * np.maximum(damage_per_year, 1e-300)), math.inf)
 
 
+def _regresses(members: int, p: int) -> bool:
+    """Whether :func:`mean_and_se` regresses on the p controls (it needs p + 3 members or more)."""
+    return p > 0 and members >= p + 3
+
+
+def se_degrees_of_freedom(members: int, p: int) -> int:
+    """Degrees of freedom of :func:`mean_and_se`'s standard error: K - 1 - p with p controls,
+    K - 1 without (the residual degrees of freedom of its s^2)."""
+    return members - 1 - p if _regresses(members, p) else members - 1
+
+
+def combined_degrees_of_freedom(weighted_se: FloatArray, dof: FloatArray) -> FloatArray:
+    """Welch-Satterthwaite degrees of freedom of SE = sqrt(sum_t w_t^2), w_t = n_t SE_t
+    (``weighted_se`` (types, droppers), ``dof`` (types,)): (sum_t w_t^2)^2 / sum_t (w_t^4 / nu_t)
+    (Satterthwaite, Biometrics Bulletin 2, 1946). One type: its own nu; where every w_t is 0, the
+    smallest nu_t (the interval is a point there anyway)."""
+    w2 = np.asarray(weighted_se, dtype=float) ** 2
+    nu = np.asarray(dof, dtype=float).reshape(-1, *([1] * (w2.ndim - 1)))
+    num = np.sum(w2, axis=0) ** 2
+    den = np.sum(w2**2 / nu, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(den > 0, num / np.where(den > 0, den, 1.0), float(np.min(nu)))
+
+
 def mean_and_se(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray, FloatArray]:
     """Mean of members ``y`` (members, droppers) and its standard error, with control variates.
 
@@ -81,11 +122,11 @@ def mean_and_se(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray,
     The standard error is that of the intercept, sqrt(s^2 [(X^T X)^-1]_00) with s^2 = RSS / (K - 1
     - p). Unbiased when y is linear in the controls, consistent otherwise (Glasserman, Monte
     Carlo Methods in Financial Engineering, 2004, sec. 4.1). Without controls (or with fewer than
-    p + 3 members) the plain mean and std / sqrt(K).
+    p + 3 members) the plain mean and std / sqrt(K). Degrees of freedom: :func:`se_degrees_of_freedom`.
     """
     k = y.shape[0]
     p = 0 if controls is None else controls.shape[1]
-    if p == 0 or k < p + 3:
+    if not _regresses(k, p):
         return y.mean(axis=0), y.std(axis=0, ddof=1) / math.sqrt(k)
     assert controls is not None
     x = np.concatenate([np.ones((k, 1)), controls], axis=1)
@@ -158,8 +199,11 @@ def ensemble_lives(
         per_year = per_year + n[t] * per_passage[t]
         var_year = var_year + (n[t] * per_passage_se[t]) ** 2
     per_year_se = np.sqrt(var_year)
+    dof_t = np.array([se_degrees_of_freedom(k, 0 if xi is None else xi[t].shape[1]) for t in range(n_types)])
+    dof = combined_degrees_of_freedom(n[:, None] * per_passage_se, dof_t)
+    t_975 = stdtrit(dof, 0.975)
     life = _life(per_year, gamma)
-    ci = np.stack([_life(per_year + 1.96 * per_year_se, gamma), _life(per_year - 1.96 * per_year_se, gamma)], axis=1)
+    ci = np.stack([_life(per_year + t_975 * per_year_se, gamma), _life(per_year - t_975 * per_year_se, gamma)], axis=1)
     member_year = np.zeros((k, n_drop))
     for t in range(n_types):
         member_year = member_year + n[t] * dc[t]
@@ -184,6 +228,7 @@ def ensemble_lives(
         damage_per_passage_se=per_passage_se,
         damage_per_year=per_year,
         damage_per_year_se=per_year_se,
+        damage_per_year_dof=dof,
         life_years=life,
         life_years_ci95=ci,
         member_life_years=member_life,

@@ -780,7 +780,9 @@ class DropperLife(BaseModel):
     damage_per_passage_se: float = Field(description="Standard error of the expected damage per passage")
     life_years: float | None = Field(description="Life from the expected damage [years]; null = no damage")
     life_years_ci95: tuple[float | None, float | None] = Field(
-        description="Life at the expected damage plus and minus 1.96 standard errors [years]"
+        description="95 % interval of the life: the life at the expected damage plus and minus t standard "
+        "errors, t Student's 97.5 % quantile at the error's degrees of freedom (K - 1 - controls; "
+        "Welch-Satterthwaite for a mix) [years]; docs/lives.md"
     )
     life_years_p10: float | None = Field(description="10th percentile of the members' lives [years]")
     life_years_p90: float | None = Field(description="90th percentile of the members' lives [years]")

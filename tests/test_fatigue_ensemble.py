@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fatigue.ensemble import ensemble_lives, mean_and_se, remaining_life
+from fatigue.ensemble import combined_degrees_of_freedom, ensemble_lives, mean_and_se, remaining_life
 
 
 def members(rng: np.random.Generator, means: np.ndarray, cv: float, k: int, types: int = 1) -> np.ndarray:
@@ -140,3 +140,55 @@ def test_control_variates_take_the_inputs_share_out_of_the_error_but_keep_the_me
     # without controls (or too few members) the plain mean
     mu, s = mean_and_se(y[0][:, None], None)
     assert mu[0] == pytest.approx(plain[0]) and s[0] == pytest.approx(y[0].std(ddof=1) / 4)
+
+
+def _coverage(damage: np.ndarray, n: np.ndarray, controls: list[np.ndarray] | None) -> tuple[float, float, np.ndarray]:
+    """Share of the droppers (each an independent ensemble of member damages whose true mean is
+    1e-6 per passage) whose 95 % interval of the life holds the true life; the same with the
+    normal quantile 1.96 in place of Student's; the degrees of freedom."""
+    res = ensemble_lives(damage, n, controls=controls, bootstrap=0)
+    true_per_year = 1e-6 * n.sum()
+    true_life = 1.0 / true_per_year
+    lo, hi = res.life_years_ci95[:, 0], res.life_years_ci95[:, 1]
+    normal = np.abs(res.damage_per_year - true_per_year) <= 1.96 * res.damage_per_year_se
+    return float(np.mean((lo <= true_life) & (true_life <= hi))), float(np.mean(normal)), res.damage_per_year_dof
+
+
+@pytest.mark.parametrize(("k", "p", "dof"), [(2, 0, 1), (4, 0, 3), (16, 2, 13)])
+def test_the_95_percent_interval_of_the_life_holds_the_true_life_95_percent_of_the_time(
+    k: int, p: int, dof: int
+) -> None:
+    """Normal member damages, for which Student's t interval is exact (conditionally on the
+    controls, with them): over 4000 droppers, each its own ensemble of k members, the interval
+    holds the true life in 95 % of them (+- 1.5 %; the Monte Carlo error is 0.34 %). The normal
+    quantile 1.96 holds it in P(|t_dof| < 1.96) of them: 70 / 86 / 93 %."""
+    rng = np.random.default_rng(11)
+    droppers = 4000
+    xi = rng.standard_normal((k, p))
+    y = 1e-6 * (1.0 + xi @ np.full(p, 0.1) + 0.1 * rng.standard_normal((k, droppers)).T).T  # (k, droppers)
+    damage = np.stack([y, np.zeros_like(y)], axis=-1)[None]  # the bottom end undamaged
+    coverage, with_normal_quantile, nu = _coverage(damage, np.array([40_000.0]), [xi] if p else None)
+    np.testing.assert_allclose(nu, dof, rtol=1e-12)
+    assert abs(coverage - 0.95) < 0.015, coverage
+    assert with_normal_quantile < 0.935, with_normal_quantile  # the test tells the two apart
+
+
+def test_a_mix_combines_the_types_degrees_of_freedom_by_welch_satterthwaite() -> None:
+    """Two types of 16 members, one with two controls (13 degrees of freedom), one without (15):
+    the interval of their weighted sum still holds the true life in 95 % of 4000 ensembles (the
+    normal quantile: 92 %); its degrees of freedom lie between the smallest type's and the sum of
+    both (Satterthwaite)."""
+    rng = np.random.default_rng(12)
+    k, droppers = 16, 4000
+    xi = rng.standard_normal((k, 2))
+    a = 1e-6 * (1.0 + xi @ np.array([0.1, 0.08]) + 0.12 * rng.standard_normal((droppers, k))).T
+    b = 1e-6 * (1.0 + 0.1 * rng.standard_normal((k, droppers)))
+    damage = np.stack([np.stack([a, np.zeros_like(a)], -1), np.stack([b, np.zeros_like(b)], -1)])
+    n = np.array([30_000.0, 10_000.0])
+    coverage, with_normal_quantile, nu = _coverage(damage, n, [xi, np.zeros((k, 0))])
+    assert abs(coverage - 0.95) < 0.015, coverage
+    assert with_normal_quantile < 0.935, with_normal_quantile
+    assert np.all((nu >= 13) & (nu <= 28))
+    # the formula itself: equal weights and degrees of freedom add them; one weight alone keeps its own
+    np.testing.assert_allclose(combined_degrees_of_freedom(np.array([[1.0], [1.0]]), np.array([10, 10])), [20.0])
+    np.testing.assert_allclose(combined_degrees_of_freedom(np.array([[2.0], [0.0]]), np.array([7, 30])), [7.0])
