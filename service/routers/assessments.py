@@ -240,7 +240,8 @@ def export_droppers(job_id: str, store: StoreDep, request: Request) -> Response:
     summary="Every stored array of the job (histories, cycles, every member's damage) as NumPy NPZ",
     description=(
         "The representative passage's histories: `time_s`, the contact force, each dropper's multibody "
-        "window (`mb_*`, `mb_samples` valid samples each). The FEM force of each dropper and the uplift at "
+        "window (`mb_*`, `mb_samples` valid samples each; the sideways shapes `lateral_m` at `lateral_time_s`, "
+        "both NaN past a dropper's own). The FEM force of each dropper and the uplift at "
         "each support are kept over their moving steps only, as `fem_force_n_window` / "
         "`support_uplift_m_window` (rows x widest, float32, NaN past a row's samples) with "
         "`<name>_first_step` (the step of a row's first sample) and `<name>_samples`: before its first "
