@@ -782,7 +782,8 @@ class DropperLife(BaseModel):
     life_years_ci95: tuple[float | None, float | None] = Field(
         description="95 % interval of the life: the life at the expected damage plus and minus t standard "
         "errors, t Student's 97.5 % quantile at the error's degrees of freedom (K - 1 - controls; "
-        "Welch-Satterthwaite for a mix) [years]; docs/lives.md"
+        "Welch-Satterthwaite for a mix) [years]; null above where that interval of the damage reaches 0 "
+        "(unbounded: too few members to bound the life); docs/lives.md"
     )
     life_years_p10: float | None = Field(description="10th percentile of the members' lives [years]")
     life_years_p90: float | None = Field(description="90th percentile of the members' lives [years]")
