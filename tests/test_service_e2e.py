@@ -164,7 +164,7 @@ def test_reference_assessment_over_http(reference: dict[str, Any]) -> None:
         assert row["max_force_n"] >= row["static_force_n"] > 0
         lo, hi = row["life_years_ci95"]
         # null above: unbounded, where the expected damage's interval reaches 0 (4 members give
-        # Student's t at 3-6 degrees of freedom, so the noisiest droppers have no upper bound)
+        # Student's t at 2-4 degrees of freedom, so the noisiest droppers have no upper bound)
         assert lo < row["life_years"] and (hi is None or row["life_years"] < hi)
         if hi is None:
             assert row["damage_per_year_se"] > row["damage_per_year"] / 12.8  # t <= t(1 dof) = 12.7
