@@ -106,9 +106,8 @@ def combined_degrees_of_freedom(weighted_se: FloatArray, dof: FloatArray) -> Flo
     w2 = np.asarray(weighted_se, dtype=float) ** 2
     nu = np.asarray(dof, dtype=float).reshape(-1, *([1] * (w2.ndim - 1)))
     num = np.sum(w2, axis=0) ** 2
-    den = np.sum(w2**2 / nu, axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(den > 0, num / np.where(den > 0, den, 1.0), float(np.min(nu)))
+    den = np.sum(w2**2 / nu, axis=0)  # nu_t >= 1 (at least 2 members)
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), float(np.min(nu)))
 
 
 def mean_and_se(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray, FloatArray]:

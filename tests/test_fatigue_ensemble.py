@@ -165,7 +165,7 @@ def test_the_95_percent_interval_of_the_life_holds_the_true_life_95_percent_of_t
     rng = np.random.default_rng(11)
     droppers = 4000
     xi = rng.standard_normal((k, p))
-    y = 1e-6 * (1.0 + xi @ np.full(p, 0.1) + 0.1 * rng.standard_normal((k, droppers)).T).T  # (k, droppers)
+    y = 1e-6 * (1.0 + (xi @ np.full(p, 0.1))[:, None] + 0.1 * rng.standard_normal((k, droppers)))
     damage = np.stack([y, np.zeros_like(y)], axis=-1)[None]  # the bottom end undamaged
     coverage, with_normal_quantile, nu = _coverage(damage, np.array([40_000.0]), [xi] if p else None)
     np.testing.assert_allclose(nu, dof, rtol=1e-12)
