@@ -13,7 +13,7 @@ from typing import Annotated, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pydantic import PlainSerializer, PlainValidator, WithJsonSchema
+from pydantic import BeforeValidator, PlainSerializer, PlainValidator, WithJsonSchema
 
 __all__ = [
     "FloatArray",
@@ -110,3 +110,12 @@ FloatMatrix = Annotated[
     PlainSerializer(_to_list, return_type=list[list[float]]),
     WithJsonSchema({"type": "array", "items": {"type": "array", "items": {"type": "number"}}}),
 ]
+
+
+def _null_is_inf(value: Any) -> Any:
+    return math.inf if value is None else value
+
+
+#: A float that may be ``inf``; pydantic's JSON dump writes ``inf`` as ``null``, so ``null`` reads
+#: back as ``inf`` (a life of a passage that does no damage).
+InfFloat = Annotated[float, BeforeValidator(_null_is_inf)]

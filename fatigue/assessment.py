@@ -26,7 +26,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import as_float_1d, check_at_least, check_positive
+from ._validation import InfFloat, as_float_1d, check_at_least, check_positive
 from .counting import Cycles, CycleSource, Residue, count_cycles
 from .mean_stress import MeanStressCorrection, MeanStressMethod
 from .presets import preset_curve
@@ -142,6 +142,17 @@ def _damage(cycles: Cycles, curve: SNCurve, ms: MeanStressCorrection, sf: float,
     if not np.isfinite(d).all():
         i = int(np.flatnonzero(~np.isfinite(d))[0])
         raise _overflow(field, f"the damage of a cycle of amplitude {sa[i] / sf:g} {curve.amplitude_unit}", curve, sf)
+    # a cycle the curve damages (above the knee, or below it with a finite slope) whose damage
+    # is below the smallest float: its life would overflow, as for the passage in _life
+    damaging = (sa_eq > 0.0) & ((sa_eq >= curve.knee_amplitude) | math.isfinite(curve.slope_below_knee))
+    lost = damaging & (d == 0.0)
+    if lost.any():
+        i = int(np.flatnonzero(lost)[0])
+        raise ValueError(
+            f"{field}: the damage of a cycle of amplitude {sa[i] / sf:g} {curve.amplitude_unit} is below the "
+            f"smallest float against the knee amplitude {curve.knee_amplitude:g} {curve.amplitude_unit} of curve "
+            f"{curve.name!r}, so its life overflows a float: check the units of the loads and of the curve"
+        )
     out[used] = d
     return out
 
@@ -200,7 +211,9 @@ class FatigueAssessment:
     ``cycles`` are those of the critical fibre as counted, in the curve's unit, before the load
     safety factor. ``passages_to_failure`` and ``years_to_failure`` are ``inf`` when the passage
     does no damage; ``infinite_life`` says so explicitly, because pydantic's JSON dump writes
-    ``inf`` as ``null``, like the ``years_to_failure`` of an assessment without traffic.
+    ``inf`` as ``null``, like the ``years_to_failure`` of an assessment without traffic. Read back
+    (``pydantic.TypeAdapter(FatigueAssessment).validate_json``), a ``null`` life is ``inf`` again,
+    and ``years_to_failure`` is None only without traffic.
     """
 
     curve: SNCurve
@@ -214,13 +227,17 @@ class FatigueAssessment:
     damage_by_fibre: dict[str, float]
     cycles: Cycles
     damage_per_passage: float
-    passages_to_failure: float
+    passages_to_failure: InfFloat
     infinite_life: bool
     years_to_failure: float | None
     traffic: Traffic | None
     safety_factor_load: float
     safety_factor_life: float
     notes: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if self.years_to_failure is None and self.traffic is not None:  # read back from JSON's null
+            object.__setattr__(self, "years_to_failure", math.inf)
 
 
 def _life(d: float, sf_life: float, traffic: Traffic | None, field: str) -> tuple[float, float | None]:

@@ -6,9 +6,9 @@ passages (members k) whose inputs are drawn from the type's scatter. For every d
 each of its two end fittings) the members give damages D[t, k, j] per passage. Then
 
     expected damage per passage of type t   d_t = mean_k D[t, k, j]  (with control variates:
-                                            :func:`mean_and_se`)
+                                            :func:`mean_and_se`), standard error SE_t
     expected damage per year                Y   = sum_t n_t d_t
-    its standard error                      SE  = sqrt(sum_t n_t^2 s_t^2 / K)   (s_t: member std)
+    its standard error                      SE  = sqrt(sum_t n_t^2 SE_t^2)
     life (from the mean)                    L   = 1 / (gamma_life Y)
     its 95 % interval                       1 / (gamma_life (Y +- t SE)), t Student's 97.5 %
                                             quantile at the SE's degrees of freedom
@@ -18,7 +18,8 @@ The member lives are the lives of a line on which every passage of each type wer
 k: their P10 / P90 show how much one passage scatters, the standard error how well K members
 fix the mean. The probability of a dropper being among the most critical is the share of
 bootstrap resamples of the members (per type, with replacement, from a seed) in which its
-expected damage ranks among the first ``top``.
+expected damage ranks among the first ``top`` of those that do damage (droppers tied at the last
+place share it).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import stdtrit
 
-from ._validation import check_at_least, check_positive
+from ._validation import check_at_least
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -42,8 +43,10 @@ __all__ = [
     "combined_degrees_of_freedom",
     "ensemble_lives",
     "mean_and_se",
+    "mean_se_dof",
     "remaining_life",
     "se_degrees_of_freedom",
+    "top_share",
 ]
 
 
@@ -56,14 +59,14 @@ class EnsembleLives:
     damage_per_passage: FloatArray
     """(types, droppers) expected damage per passage of each type, d_t."""
     damage_per_passage_se: FloatArray
-    """(types, droppers) its standard error, s_t / sqrt(K)."""
+    """(types, droppers) its standard error SE_t (:func:`mean_and_se`)."""
     damage_per_year: FloatArray
     """Expected damage per year, Y = sum_t n_t d_t."""
     damage_per_year_se: FloatArray
     """Its standard error, SE = sqrt(sum_t n_t^2 SE_t^2)."""
     damage_per_year_dof: FloatArray
-    """The degrees of freedom of SE (:func:`combined_degrees_of_freedom`): those of the 95 %
-    interval's Student-t quantile."""
+    """The degrees of freedom of SE (:func:`combined_degrees_of_freedom` of the types'
+    :func:`mean_se_dof`): those of the 95 % interval's Student-t quantile."""
     life_years: FloatArray
     """1 / (gamma_life Y); inf for no damage."""
     life_years_ci95: FloatArray
@@ -75,8 +78,9 @@ class EnsembleLives:
     life_years_p10: FloatArray
     life_years_p90: FloatArray
     prob_top: FloatArray
-    """Probability of being among the ``top`` most damaged of the eligible droppers (0 for the
-    others), from ``bootstrap`` resamples of the members."""
+    """Probability of being among the ``top`` most damaged of the eligible droppers that do
+    damage in a resample (0 for the others; where droppers tie at the last place, each gets its
+    share of it), from ``bootstrap`` resamples of the members (NaN for ``bootstrap=0``)."""
     top: int
     bootstrap: int
     members: int
@@ -93,25 +97,37 @@ def _regresses(members: int, p: int) -> bool:
 
 
 def se_degrees_of_freedom(members: int, p: int) -> int:
-    """Degrees of freedom of :func:`mean_and_se`'s standard error: K - 1 - p with p controls,
-    K - 1 without (the residual degrees of freedom of its s^2)."""
+    """Degrees of freedom of :func:`mean_and_se`'s standard error where it regresses: K - 1 - p
+    with p controls (p + 3 members or more), K - 1 without (the residual degrees of freedom of its
+    s^2); :func:`mean_se_dof` gives them dropper by dropper, with its fall-backs."""
     return members - 1 - p if _regresses(members, p) else members - 1
 
 
-def combined_degrees_of_freedom(weighted_se: FloatArray, dof: FloatArray) -> FloatArray:
+def combined_degrees_of_freedom(weighted_se: FloatArray, dof: ArrayLike) -> FloatArray:
     """Welch-Satterthwaite degrees of freedom of SE = sqrt(sum_t w_t^2), w_t = n_t SE_t
-    (``weighted_se`` (types, droppers), ``dof`` (types,)): (sum_t w_t^2)^2 / sum_t (w_t^4 / nu_t)
-    (Satterthwaite, Biometrics Bulletin 2, 1946). One type: its own nu; where every w_t is 0, the
-    smallest nu_t (the interval is a point there anyway)."""
+    (``weighted_se`` (types, droppers), ``dof`` (types,) or (types, droppers)): (sum_t w_t^2)^2 /
+    sum_t (w_t^4 / nu_t) (Satterthwaite, Biometrics Bulletin 2, 1946). One type: its own nu; where
+    every w_t is 0, the smallest nu_t (the interval is a point there anyway)."""
     w2 = np.asarray(weighted_se, dtype=float) ** 2
-    nu = np.asarray(dof, dtype=float).reshape(-1, *([1] * (w2.ndim - 1)))
+    nu = np.asarray(dof, dtype=float)
+    if nu.ndim == 1:
+        nu = nu.reshape(-1, *([1] * (w2.ndim - 1)))
+    nu = np.broadcast_to(nu, w2.shape)
     num = np.sum(w2, axis=0) ** 2
     den = np.sum(w2**2 / nu, axis=0)  # nu_t >= 1 (at least 2 members)
-    return np.where(den > 0, num / np.where(den > 0, den, 1.0), float(np.min(nu)))
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.min(nu, axis=0))
 
 
 def mean_and_se(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray, FloatArray]:
-    """Mean of members ``y`` (members, droppers) and its standard error, with control variates.
+    """Mean of members ``y`` (members, droppers) and its standard error: :func:`mean_se_dof`
+    without the degrees of freedom."""
+    mu, se, _ = mean_se_dof(y, controls)
+    return mu, se
+
+
+def mean_se_dof(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Mean of members ``y`` (members, droppers), its standard error and the error's degrees of
+    freedom, with control variates.
 
     ``controls`` (members, p): inputs of the members whose mean is known to be zero (standard
     normal draws of the speed and the static forces). The damage is regressed on them, y_k =
@@ -120,20 +136,33 @@ def mean_and_se(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray,
     mean's error, because the controls' own sample mean is known to be off its true value (zero).
     The standard error is that of the intercept, sqrt(s^2 [(X^T X)^-1]_00) with s^2 = RSS / (K - 1
     - p). Unbiased when y is linear in the controls, consistent otherwise (Glasserman, Monte
-    Carlo Methods in Financial Engineering, 2004, sec. 4.1). Without controls (or with fewer than
-    p + 3 members) the plain mean and std / sqrt(K). Degrees of freedom: :func:`se_degrees_of_freedom`.
+    Carlo Methods in Financial Engineering, 2004, sec. 4.1), with K - 1 - p degrees of freedom.
+    The plain mean and std / sqrt(K), with K - 1, where the regression cannot be used: without
+    controls, with fewer than p + 3 members, controls of rank below p (a bootstrap resample
+    repeating members), and for each dropper whose regression estimate is <= 0 although its
+    plain mean is not (a damage cannot be negative: few members did damage and the controls'
+    draws are lopsided, so the straight line is a poor model there).
     """
     k = y.shape[0]
     p = 0 if controls is None else controls.shape[1]
+    plain = y.mean(axis=0), y.std(axis=0, ddof=1) / math.sqrt(k), np.full(y.shape[1:], float(k - 1))
     if not _regresses(k, p):
-        return y.mean(axis=0), y.std(axis=0, ddof=1) / math.sqrt(k)
+        return plain
     assert controls is not None
     x = np.concatenate([np.ones((k, 1)), controls], axis=1)
+    if np.linalg.matrix_rank(x) < p + 1:
+        return plain
     xtx_inv = np.linalg.pinv(x.T @ x)
     beta = xtx_inv @ (x.T @ y)
     resid = y - x @ beta
     s2 = np.sum(resid**2, axis=0) / (k - 1 - p)
-    return beta[0], np.sqrt(s2 * xtx_inv[0, 0])
+    mu, se = beta[0], np.sqrt(s2 * xtx_inv[0, 0])
+    off = (mu <= 0.0) & (plain[0] > 0.0)
+    return (
+        np.where(off, plain[0], mu),
+        np.where(off, plain[1], se),
+        np.where(off, plain[2], float(k - 1 - p)),
+    )
 
 
 def ensemble_lives(
@@ -167,30 +196,39 @@ def ensemble_lives(
         raise ValueError(f"passages_per_year: must be {n_types} finite numbers > 0, got {n!r}")
     xi: list[FloatArray] | None = None
     if controls is not None:
-        xi = [np.asarray(c, dtype=float).reshape(k, -1) if np.size(c) else np.zeros((k, 0)) for c in controls]
-        if len(xi) != n_types or not all(np.all(np.isfinite(c)) for c in xi):
-            raise ValueError(f"controls: must be {n_types} finite arrays of shape ({k}, p)")
+        arrays = [np.asarray(c, dtype=float) for c in controls]
+        shaped = len(arrays) == n_types and all(c.size == 0 or (c.ndim in (1, 2) and c.shape[0] == k) for c in arrays)
+        if not shaped or not all(np.all(np.isfinite(c)) for c in arrays):
+            raise ValueError(
+                f"controls: must be {n_types} finite arrays of shape ({k},) or ({k}, p), one row per member, "
+                f"got shapes {[c.shape for c in arrays]}"
+            )
+        xi = [c.reshape(k, -1) if c.size else np.zeros((k, 0)) for c in arrays]
     gamma = check_at_least("safety_factor_life", safety_factor_life, 1.0)
-    top = int(check_positive("top", top))
+    for name, value, least in (("top", top, 1), ("bootstrap", bootstrap, 0)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:
+            raise ValueError(f"{name}: must be an integer >= {least}, got {value!r}")
+    top, bootstrap = int(top), int(bootstrap)
     ok = np.ones(n_drop, dtype=bool) if eligible is None else np.asarray(eligible, dtype=bool)
     if ok.shape != (n_drop,):
         raise ValueError(f"eligible: must have shape ({n_drop},), got {ok.shape}")
 
-    def estimate(sample: FloatArray, t: int, rows: IntArray | None = None) -> tuple[FloatArray, FloatArray]:
+    def estimate(sample: FloatArray, t: int, rows: IntArray | None = None) -> tuple[FloatArray, ...]:
         c = None if xi is None else (xi[t] if rows is None else xi[t][rows])
         flat = sample.reshape(sample.shape[0], -1)
-        mu, se = mean_and_se(flat, c)
-        return np.maximum(mu, 0.0).reshape(sample.shape[1:]), se.reshape(sample.shape[1:])
+        mu, se, nu = mean_se_dof(flat, c)
+        return tuple(v.reshape(sample.shape[1:]) for v in (np.maximum(mu, 0.0), se, nu))
 
-    both_ends = [estimate(d[t], t) for t in range(n_types)]  # (droppers, ends) mean and SE
+    both_ends = [estimate(d[t], t) for t in range(n_types)]  # (droppers, ends) mean, SE, dof
     year_e = np.zeros((n_drop, 2))
     for t in range(n_types):
         year_e = year_e + n[t] * both_ends[t][0]
     end = np.argmax(year_e, axis=1)
     pick = np.arange(n_drop)
     dc = d[:, :, pick, end]  # (types, members, droppers) at the critical end
-    per_passage = np.array([mu[pick, end] for mu, _ in both_ends])
-    per_passage_se = np.array([se[pick, end] for _, se in both_ends])
+    per_passage = np.array([mu[pick, end] for mu, _, _ in both_ends])
+    per_passage_se = np.array([se[pick, end] for _, se, _ in both_ends])
+    dof_t = np.array([nu[pick, end] for _, _, nu in both_ends])
     # sums written out in the order of the types, so that a mix is exactly the sum of its parts
     per_year = np.zeros(n_drop)
     var_year = np.zeros(n_drop)
@@ -198,7 +236,6 @@ def ensemble_lives(
         per_year = per_year + n[t] * per_passage[t]
         var_year = var_year + (n[t] * per_passage_se[t]) ** 2
     per_year_se = np.sqrt(var_year)
-    dof_t = np.array([se_degrees_of_freedom(k, 0 if xi is None else xi[t].shape[1]) for t in range(n_types)])
     dof = combined_degrees_of_freedom(n[:, None] * per_passage_se, dof_t)
     t_975 = stdtrit(dof, 0.975)
     life = _life(per_year, gamma)
@@ -207,20 +244,16 @@ def ensemble_lives(
     for t in range(n_types):
         member_year = member_year + n[t] * dc[t]
     member_life = _life(member_year, gamma)
-    with np.errstate(invalid="ignore"):
-        p10, p90 = np.percentile(member_life, [10.0, 90.0], axis=0)
-    p10, p90 = np.where(np.isnan(p10), math.inf, p10), np.where(np.isnan(p90), math.inf, p90)
+    p10, p90 = _percentiles_with_inf(member_life, (10.0, 90.0))
     rng = np.random.default_rng(seed)
     counts = np.zeros(n_drop)
     eligible_idx = np.flatnonzero(ok)
-    m = min(top, eligible_idx.size)
     for _ in range(bootstrap):
         resampled = np.zeros(n_drop)
         for t in range(n_types):
             rows = np.asarray(rng.integers(0, k, size=k), dtype=np.int64)
             resampled += n[t] * estimate(dc[t, rows], t, rows)[0]
-        ranked = eligible_idx[np.argsort(-resampled[eligible_idx], kind="stable")[:m]]
-        counts[ranked] += 1.0
+        counts[eligible_idx] += top_share(resampled[eligible_idx], top)
     return EnsembleLives(
         critical_end=end.astype(np.int64),
         damage_per_passage=per_passage,
@@ -233,11 +266,42 @@ def ensemble_lives(
         member_life_years=member_life,
         life_years_p10=p10,
         life_years_p90=p90,
-        prob_top=counts / max(bootstrap, 1),
+        prob_top=counts / bootstrap if bootstrap else np.full(n_drop, math.nan),
         top=top,
         bootstrap=bootstrap,
         members=k,
     )
+
+
+def top_share(damage: FloatArray, top: int) -> FloatArray:
+    """Each entry's share of being among the ``top`` largest of ``damage`` that are > 0: 1 above
+    the last place, 0 below it and for no damage, and the last places' share of ``top`` split
+    equally among the entries tied there (so the shares sum to min(top, entries > 0))."""
+    out = np.zeros(damage.size)
+    positive = damage > 0.0
+    if np.count_nonzero(positive) <= top:
+        out[positive] = 1.0
+        return out
+    last = np.partition(damage, damage.size - top)[damage.size - top]  # the top-th largest
+    above, tied = damage > last, damage == last
+    out[above] = 1.0
+    out[tied] = (top - np.count_nonzero(above)) / np.count_nonzero(tied)
+    return out
+
+
+def _percentiles_with_inf(values: FloatArray, q: tuple[float, ...]) -> tuple[FloatArray, ...]:
+    """numpy's (linear) percentiles over axis 0 of values that may be ``inf``: where a percentile
+    falls exactly on a finite order statistic next to an infinite one it is that statistic (numpy
+    gives inf * 0 = NaN there), and between a finite and an infinite one it is inf."""
+    with np.errstate(invalid="ignore"):
+        out = np.percentile(values, list(q), axis=0)
+    ordered = np.sort(values, axis=0)
+    result = []
+    for level, row in zip(q, out, strict=True):
+        h = (values.shape[0] - 1) * level / 100.0
+        exact = ordered[int(h)] if h == int(h) else np.full(row.shape, math.inf)
+        result.append(np.where(np.isnan(row), exact, row))
+    return tuple(result)
 
 
 @dataclass(frozen=True, eq=False)

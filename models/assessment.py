@@ -89,8 +89,8 @@ def default_speed_sigma_m_s(speed_m_s: float) -> float:
 
 DEFAULT_MEMBERS = 32
 """Passages per train type (docs/lives.md, Precision: on the reference line the standard error
-of the five most critical droppers' expected damage is below 10 % from 32 members on; at 16 the
-most scattered of them, 8-1, has 12 %)."""
+of the five most critical droppers' expected damage is below 10 % from 32 members on: 7.4 % for
+the most scattered of them, 7-1, against 10.4 % at 16)."""
 
 MAX_MEMBERS = 256
 
@@ -704,10 +704,10 @@ class AssessmentResult:
 
     @property
     def critical(self) -> IntArray:
-        """Positions (into the selected droppers) of the eligible ones, ranked by expected
-        damage per year."""
+        """Positions (into the selected droppers) of the eligible ones that do damage, ranked by
+        expected damage per year (a dropper without damage, of infinite life, is never critical)."""
         order = np.argsort(-self.lives.damage_per_year, kind="stable")
-        return order[self.eligible[order]]
+        return order[self.eligible[order] & (self.lives.damage_per_year[order] > 0.0)]
 
     def member_damage(self) -> FloatArray:
         """(types, members, droppers, 2) damage per passage."""

@@ -788,7 +788,11 @@ class DropperLife(BaseModel):
     life_years_p10: float | None = Field(description="10th percentile of the members' lives [years]")
     life_years_p90: float | None = Field(description="90th percentile of the members' lives [years]")
     life_passages: float | None = Field(description="Train passages to failure at the expected damage")
-    prob_top5: float = Field(description="Probability of being among the five most critical (bootstrap of members)")
+    prob_top5: float = Field(
+        description="Probability of being among the five most critical (bootstrap of members: the share of "
+        "resamples in which its expected damage ranks among the five largest of the eligible droppers that do "
+        "damage; droppers tied at the fifth place share it)"
+    )
 
 
 class RemainingLifeOut(BaseModel):
@@ -844,10 +848,11 @@ class EnsembleOut(BaseModel):
 
 class AssessmentSummary(BaseModel):
     critical_droppers: list[CriticalDropper] = Field(
-        description="The five with the largest expected damage per year (run-in/out spans left out by default)"
+        description="The five with the largest expected damage per year (run-in/out spans left out by default; "
+        "droppers that do no damage, of infinite life, are never listed, so there may be fewer)"
     )
     replace_first: list[CriticalDropper] | None = Field(
-        None, description="With in_service: the five due first, with their dates"
+        None, description="With in_service: the five due first, with their dates (droppers that do damage only)"
     )
     contact_force: list[ContactStatisticsOut] = Field(
         description="EN 50318 contact-force statistics per train type and pantograph"

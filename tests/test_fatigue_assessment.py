@@ -210,6 +210,11 @@ def test_results_serialise_with_pydantic() -> None:
     back = adapter.validate_json(adapter.dump_json(res))
     assert back.damage_per_passage == res.damage_per_passage
     np.testing.assert_array_equal(back.cycles.ranges, res.cycles.ranges)
+    # an infinite life (JSON null) reads back as inf; years stay None only without traffic
+    for traffic, years in ((Traffic(80, 2), math.inf), (None, None)):
+        none = assess_history(np.full(10, 5.0), curve="illustrative-dropper-load-k5", traffic=traffic)
+        again = adapter.validate_json(adapter.dump_json(none))
+        assert again.infinite_life and again.passages_to_failure == math.inf and again.years_to_failure == years
     # parameter objects validate through pydantic (ValidationError is a ValueError)
     curve = TypeAdapter(SNCurve).validate_python(
         {"name": "x", "knee_amplitude": 60, "knee_cycles": 2e6, "k1": 5, "miner": "original"}

@@ -7,7 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from fatigue.ensemble import combined_degrees_of_freedom, ensemble_lives, mean_and_se, remaining_life
+from fatigue.ensemble import (
+    combined_degrees_of_freedom,
+    ensemble_lives,
+    mean_and_se,
+    mean_se_dof,
+    remaining_life,
+    top_share,
+)
 
 
 def members(rng: np.random.Generator, means: np.ndarray, cv: float, k: int, types: int = 1) -> np.ndarray:
@@ -82,6 +89,63 @@ def test_zero_damage_means_infinite_life() -> None:
     assert res.life_years[0] == math.inf and res.life_years_p10[0] == math.inf
 
 
+def test_droppers_without_damage_are_never_among_the_most_critical() -> None:
+    # two of eight droppers do damage: the other six (infinite life) must not fill the top five
+    rng = np.random.default_rng(0)
+    d = np.zeros((1, 8, 8, 2))
+    d[0, :, 5, 0] = rng.lognormal(-12, 0.3, 8)
+    d[0, :, 7, 0] = rng.lognormal(-12, 0.3, 8)
+    res = ensemble_lives(d, [1000.0], bootstrap=100)
+    np.testing.assert_array_equal(res.prob_top, [0, 0, 0, 0, 0, 1, 0, 1])
+
+
+def test_droppers_tied_at_the_last_place_share_it() -> None:
+    np.testing.assert_array_equal(top_share(np.array([3.0, 1.0, 1.0, 0.5, 0.0]), 2), [1, 0.5, 0.5, 0, 0])
+    np.testing.assert_array_equal(top_share(np.array([3.0, 1.0, 1.0, 2.0, 0.0]), 3), [1, 0.5, 0.5, 1, 0])
+    np.testing.assert_array_equal(top_share(np.array([0.0, 2.0, 0.0]), 2), [0, 1, 0])
+    # identical droppers: each has the same chance, and the chances add up to the five places
+    res = ensemble_lives(np.full((1, 6, 10, 2), 1e-6), [1e4], bootstrap=50)
+    np.testing.assert_allclose(res.prob_top, 0.5)
+    assert np.isnan(ensemble_lives(np.full((1, 6, 10, 2), 1e-6), [1e4], bootstrap=0).prob_top).all()
+
+
+def test_member_life_percentiles_on_an_order_statistic_next_to_an_infinite_life() -> None:
+    # 11 members, one without damage: P90 sits exactly on the 10th smallest life (numpy: inf * 0)
+    d = np.zeros((1, 11, 1, 2))
+    d[0, :10, 0, 0] = np.arange(1, 11) * 1e-6
+    res = ensemble_lives(d, [1000.0], bootstrap=0)
+    lives = np.sort(res.member_life_years[:, 0])
+    assert lives[-1] == math.inf
+    assert res.life_years_p90[0] == lives[9] == pytest.approx(1000.0)  # the least damaged member
+    assert res.life_years_p10[0] == lives[1]  # (11 - 1) x 10 % = 1: the second smallest
+    # between a finite and an infinite one the percentile is infinite
+    d12 = np.zeros((1, 12, 1, 2))
+    d12[0, :10, 0, 0] = np.arange(1, 11) * 1e-6  # (12 - 1) x 90 % = 9.9: between the 10th life and inf
+    assert ensemble_lives(d12, [1000.0], bootstrap=0).life_years_p90[0] == math.inf
+
+
+def test_the_control_variate_estimate_falls_back_to_the_mean_where_it_cannot_be_used() -> None:
+    # a resample repeating members: the controls' rank is below p, the regression is undefined
+    z = np.array([[1.5, 0.2]] * 3 + [[-0.3, 1.0]] * 2)
+    y = np.array([[2e-6]] * 3 + [[1e-6]] * 2)
+    mu, se, nu = mean_se_dof(y, z)
+    assert mu[0] == pytest.approx(y.mean()) and nu[0] == 4
+    # one member of six did damage, the fastest: the regression's intercept is negative, the
+    # damage cannot be; the plain mean (and its K - 1 degrees of freedom) is used for that dropper
+    z1 = np.array([[2.0], [1.0], [1.1], [0.9], [1.05], [0.95]])
+    y2 = np.stack([np.array([1e-6, 0, 0, 0, 0, 0]), 1e-6 * (1.0 + 0.1 * z1[:, 0])], axis=1)
+    raw = np.linalg.lstsq(np.hstack([np.ones((6, 1)), z1]), y2, rcond=None)[0][0]
+    assert raw[0] < 0 < raw[1]
+    mu, se, nu = mean_se_dof(y2, z1)
+    assert mu[0] == pytest.approx(y2[:, 0].mean()) and se[0] == pytest.approx(y2[:, 0].std(ddof=1) / math.sqrt(6))
+    assert mu[1] == pytest.approx(raw[1]) and nu.tolist() == [5, 4]
+    d = np.zeros((1, 6, 2, 2))
+    d[0, :, :, 0] = y2
+    res = ensemble_lives(d, [1000.0], controls=[z1], bootstrap=0)
+    assert res.life_years[0] == pytest.approx(1.0 / (1000.0 * y2[:, 0].mean()))
+    np.testing.assert_array_equal(res.damage_per_year_dof, [5, 4])
+
+
 @pytest.mark.parametrize(
     ("kwargs", "field"),
     [
@@ -93,6 +157,13 @@ def test_zero_damage_means_infinite_life() -> None:
         ({"passages_per_year": [1.0, 2.0]}, "passages_per_year"),
         ({"safety_factor_life": 0.5}, "safety_factor_life"),
         ({"eligible": [True]}, "eligible"),
+        ({"controls": [np.zeros((1, 4))]}, "controls"),
+        ({"controls": [np.zeros(8)]}, "controls"),
+        ({"controls": [np.zeros(4), np.zeros(4)]}, "controls"),
+        ({"top": 0}, "top"),
+        ({"top": 0.5}, "top"),
+        ({"bootstrap": -5}, "bootstrap"),
+        ({"bootstrap": 1.5}, "bootstrap"),
     ],
 )
 def test_bad_input_names_the_field(kwargs: dict[str, object], field: str) -> None:

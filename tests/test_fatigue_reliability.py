@@ -192,6 +192,13 @@ def test_a_life_beyond_the_float_range_is_an_error_not_a_null() -> None:
     assert res.passages_to_failure == pytest.approx(1e300, rel=1e-12)
     with pytest.raises(ValueError, match=r"^trains_per_day: .*beyond the range of a float"):
         assess_cycles([200.0], None, [1.0], curve=tiny, traffic=Traffic(1e-10, 1, 1.0))
+    # smaller still, the damage of a cycle underflows to 0: the same error, not an infinite life
+    with pytest.raises(ValueError, match=r"^force_n: the damage of a cycle of amplitude 5e-34 N is below"):
+        assess_history([0.0, 1e-33, 0.0], curve="illustrative-dropper-load-k5")  # Haibach: damages any load
+    assert assess_history([0.0, 1e-30, 0.0], curve="illustrative-dropper-load-k5").damage_per_passage > 0
+    # a load that truly does no damage (below the knee under Miner original) is still an infinite life
+    original = SNCurve("o", 100.0, 2e6, 5.0, miner="original", amplitude_unit="N")
+    assert assess_cycles([1e-33], None, [1.0], curve=original).infinite_life
 
 
 # --- item 12: errors name the argument that is wrong ------------------------------------------------

@@ -123,6 +123,13 @@ def test_lives_statistics_and_the_critical_list(mix) -> None:  # type: ignore[no
     assert lv.prob_top.sum() == pytest.approx(5.0)
     crit = mix.critical
     assert lv.damage_per_year[crit[0]] == lv.damage_per_year.max()
+    # droppers that do no damage (infinite life) are never critical, even with fewer than five left
+    none = np.ones(lv.damage_per_year.size, dtype=bool)
+    none[crit[:3]] = False
+    quiet = dataclasses.replace(
+        mix, lives=dataclasses.replace(lv, damage_per_year=np.where(none, 0.0, lv.damage_per_year))
+    )
+    np.testing.assert_array_equal(quiet.critical, crit[:3])
     stats = mix.contact_statistics()
     assert [(s["train_type"], s["pantograph"]) for s in stats] == [("single", 0), ("double", 0), ("double", 1)]
     assert all(s["std_over_members"]["mean_n"] >= 0 for s in stats)
