@@ -129,7 +129,8 @@ class TrainType:
         require(
             sigma <= 0.2 * self.train.speed_m_s,
             "speed_sigma_m_s",
-            f"must be at most 20 % of the timetable speed, got {sigma:g} m/s",
+            f"must be at most 20 % of the timetable speed ({0.2 * 3.6 * self.train.speed_m_s:g} km/h), got "
+            f"{sigma:g} m/s ({3.6 * sigma:g} km/h)",
         )
         require_non_negative(self.static_force_sigma, "static_force_sigma")
         require(self.static_force_sigma <= 0.3, "static_force_sigma", "must be at most 0.3 (30 %)")
@@ -486,10 +487,11 @@ def run_member(
                 ends.append(end)
             quiet("fatigue", (j + 1) / n)
     section = analysis_section_m(a)
-    contact = [
-        {"pantograph": p, **evaluate(cat, section, pantograph=p, force_filter=a.contact_force_filter).as_dict()}
-        for p in range(cat.contact_force_n.shape[0])
-    ]
+    contact = []
+    for p in range(cat.contact_force_n.shape[0]):
+        stats = evaluate(cat, section, pantograph=p, force_filter=a.contact_force_filter)
+        # with the uplift over this pantograph's own passage, as a simulation reports it
+        contact.append({"pantograph": p, **stats.as_dict(), "uplift_passage_max_mm": stats.uplift_passage_max_mm})
     return Member(
         type_index=type_index,
         member=member,

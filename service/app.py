@@ -152,7 +152,7 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
         kind = ERROR_TYPES.get(exc.status_code, "http_error")
         return JSONResponse(
             status_code=exc.status_code,
-            content=error_body(["body"] if exc.status_code == 413 else [], msg, kind),
+            content=error_body(["body"] if exc.status_code == 413 else list(getattr(exc, "loc", ())), msg, kind),
             headers=getattr(exc, "headers", None),
         )
 

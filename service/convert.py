@@ -470,6 +470,8 @@ def assessment_from_request(req: AssessmentRequest) -> Assessment:
                         f"unknown dropper id {d!r} (ids are 'span-k', e.g. '5-3')",
                     )
             ids = tuple(opts.droppers.ids)
+        if select_droppers(line, ids, spans).size == 0:
+            raise SpecError(("options", "droppers"), "selects no dropper: none of the ids lies in the spans")
     ens = opts.ensemble
     with at(("options", "ensemble"), lambda loc: ("ambient_sideways_mm",) if loc == ("ambient_sideways_m",) else loc):
         ensemble = Ensemble(members=ens.members, seed=ens.seed, ambient_sideways_m=ens.ambient_sideways_mm * 1e-3)
@@ -603,6 +605,15 @@ def simulation_from_request(req: SimulationRequest) -> Simulation:
             return ("run_out_m",)
         return loc
 
+    lo, hi = line.model_extent_m
+    for name, room, side in (("run_in_m", first - lo, "before"), ("run_out_m", hi - last, "after")):
+        value = getattr(opts, name)
+        if value is not None and value > room:
+            raise SpecError(
+                ("options", name),
+                f"must be at most {room:g} m: the modelled wire (anchor spans included) ends {room:g} m {side} the "
+                f"analysis sections ({first:g}-{last:g} m), got {value:g} m",
+            )
     window: tuple[float | None, float | None] = (None, None)
     if opts.stepping_window:
         if line.stitch_wire is not None:

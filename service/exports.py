@@ -51,7 +51,8 @@ def table_csv(table: Sequence[Mapping[str, Any]]) -> str:
 
 
 def histories_csv(arrays: Mapping[str, npt.NDArray[Any]], j: int) -> str:
-    """Dropper ``j``'s multibody histories of the stored passage, at full resolution."""
+    """Dropper ``j``'s multibody histories of the stored passage: the output samples of its window
+    (the count also uses each interval's extremes and the FEM force outside it: see cycles_csv)."""
     n = int(arrays["mb_samples"][j])
     columns = {
         "time_s": arrays["mb_time_s"][j][:n],

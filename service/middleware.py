@@ -265,8 +265,21 @@ class JsonRoute(APIRoute):
                             }
                         ]
                     ) from None
-                except ValueError:
-                    pass  # FastAPI parses it again and answers its JSON decode error
+                except json.JSONDecodeError:
+                    pass  # FastAPI parses it again and answers its JSON decode error (422)
+                except (ValueError, RecursionError) as exc:  # not UTF-8, an integer too long, nested too deep
+                    reason = (
+                        "is nested too deeply"
+                        if isinstance(exc, RecursionError)
+                        else "is not UTF-8 text"
+                        if isinstance(exc, UnicodeDecodeError)
+                        else "holds an integer of more than 4300 digits"
+                        if "digits" in str(exc)
+                        else "cannot be read as JSON"
+                    )
+                    raise RequestValidationError(
+                        [{"loc": ("body",), "msg": f"the JSON body {reason}", "type": "json_invalid"}]
+                    ) from None
             return await handler(request)
 
         return strict_json

@@ -28,6 +28,7 @@ from models.assessment import (
     assess,
     edge_spans,
 )
+from models.line import Wire
 
 from .convert import assessment_from_request
 from .schemas import AssessmentRequest
@@ -173,8 +174,30 @@ def outcome(r: AssessmentResult) -> Outcome:
     return Outcome(arrays=arrays, table=rows, summary=summary)
 
 
+WAVE_SPEED_SHARE = 0.7
+"""EN 50119's limit on the line speed: at most 70 % of the contact wire's wave speed sqrt(T / rho)."""
+
+
+def wave_speed_warning(contact: Wire, speed_m_s: float, who: str) -> str | None:
+    """A warning where ``speed_m_s`` is beyond :data:`WAVE_SPEED_SHARE` of the contact wire's
+    wave speed: the Doppler effect then raises uplift and force scatter steeply (at the wave
+    speed itself the wire's response has no bound, so the figures are not those of a line)."""
+    c = contact.wave_speed_m_s
+    if speed_m_s <= WAVE_SPEED_SHARE * c:
+        return None
+    return (
+        f"{who}: {3.6 * speed_m_s:.0f} km/h is {100 * speed_m_s / c:.0f} % of the contact wire's wave speed "
+        f"sqrt(T / rho) = {3.6 * c:.0f} km/h; EN 50119 keeps the line speed within {100 * WAVE_SPEED_SHARE:.0f} % "
+        "of it, beyond which uplift and contact-force scatter grow steeply (at and past 100 % they have no bound)"
+    )
+
+
 def _warnings(a: Assessment, rows: list[dict[str, Any]], contact: list[dict[str, Any]]) -> list[str]:
-    out = []
+    out = [
+        w
+        for tt in a.traffic
+        if (w := wave_speed_warning(a.line.contact, tt.train.speed_m_s, f"train type {tt.name!r}")) is not None
+    ]
     k = a.ensemble.members
     slack = [row for row in rows if row["slack_time_s"] > 0]
     if slack:

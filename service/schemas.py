@@ -6,9 +6,10 @@ converted to SI once in :mod:`service.convert`.
 
 from __future__ import annotations
 
+import unicodedata
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictFloat
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, StrictFloat
 
 import models.en50318 as me
 import models.line as ml
@@ -43,6 +44,28 @@ def integral_float_to_int(value: Any) -> Any:
 
 
 WholeInt = Annotated[int, BeforeValidator(integral_float_to_int)]
+
+
+def _label(value: str) -> str:
+    """A name shown in results: Unicode NFC, without surrounding spaces, with a visible character
+    and no control characters (so two names that look the same are the same name)."""
+    out = unicodedata.normalize("NFC", value).strip()
+    if not out or any(unicodedata.category(ch) in ("Cc", "Cf", "Cs", "Co", "Cn") for ch in out):
+        raise ValueError("must hold a visible character and no control characters (newline, tab, NUL, ...)")
+    return out
+
+
+Label = Annotated[str, AfterValidator(_label)]
+
+
+def _distinct(values: list[float]) -> list[float]:
+    """The same case twice would be computed twice and reported twice."""
+    if len(set(values)) != len(values):
+        raise ValueError("must be distinct (each speed once)")
+    return values
+
+
+"""A name given by the user (a train type's, a study variant's): :func:`_label`."""
 """An integer of a request: a JSON integer or a number with a zero fraction (2.0), nothing else."""
 
 
@@ -389,7 +412,11 @@ MIN_TRAINS_PER_DAY = MIN_PASSAGES_PER_YEAR
 
 
 class TrainTypeSpec(Strict):
-    name: str = Field(min_length=1, max_length=60, description="Label of the train type in the results (unique)")
+    name: Label = Field(
+        min_length=1,
+        max_length=60,
+        description="Label of the train type in the results (unique; Unicode NFC, surrounding spaces removed)",
+    )
     train: TrainSpec
     trains_per_day: float = Field(
         ge=MIN_TRAINS_PER_DAY, le=MAX_TRAINS_PER_DAY, description="Trains of this type per day on the track [1/day]"
@@ -548,7 +575,12 @@ class FatigueSpec(Strict):
 
 class DropperSelection(Strict):
     spans: tuple[WholeInt, WholeInt] | None = Field(None, strict=False, description="First and last span (inclusive)")
-    ids: list[str] | None = Field(None, max_length=5000, description="Dropper ids such as '5-3'")
+    ids: list[str] | None = Field(
+        None,
+        min_length=1,
+        max_length=5000,
+        description="Dropper ids such as '5-3' (with spans: those of them in the spans)",
+    )
 
 
 class EnsembleSpec(Strict):
@@ -1060,7 +1092,7 @@ class StudyTrainSpec(Strict):
 
 
 class StudyVariant(Strict):
-    name: str = Field(
+    name: Label = Field(
         min_length=1,
         max_length=60,
         description="Label of the variant in the results: distinct, and not 'base' (the study's own line)",
@@ -1093,8 +1125,8 @@ class StudyRequest(Strict):
 
     line: LineSpec = Field(default_factory=LineSpec)
     train: StudyTrainSpec = Field(default_factory=StudyTrainSpec)
-    speeds_kmh: list[Annotated[float, Field(ge=MIN_SPEED_KMH, le=500)]] = Field(
-        min_length=1, max_length=16, description="Train speeds to study [km/h]"
+    speeds_kmh: Annotated[list[Annotated[float, Field(ge=MIN_SPEED_KMH, le=500)]], AfterValidator(_distinct)] = Field(
+        min_length=1, max_length=16, description="Train speeds to study [km/h], each once"
     )
     variants: list[StudyVariant] | None = Field(None, max_length=8, description="Line variants besides the base")
     traffic: TrainTrafficSpec
@@ -1102,9 +1134,45 @@ class StudyRequest(Strict):
     options: OptionsSpec = Field(default_factory=OptionsSpec)
 
 
+class StudyCase(BaseModel):
+    variant: str = Field(description="The line: 'base' or a variant's name")
+    speed_kmh: float = Field(description="Timetable speed of the case [km/h]")
+    critical_dropper: str | None = Field(
+        description="The eligible dropper with the largest expected damage per year (run-in/out spans left out "
+        "by default; where none of them does damage, the most damaged edge dropper, and warnings say so); null "
+        "when no dropper does damage"
+    )
+    min_life_years: float | None = Field(description="Its expected life [years]; null: infinite (no damage)")
+    contact_force: list[ContactStatisticsOut] = Field(
+        description="EN 50318 contact-force statistics per pantograph (means over the case's members)"
+    )
+
+
+class StudyResult(BaseModel):
+    """Every case (line variant x speed) is an ensemble of passages like an assessment's; the
+    tables have one row per case (the order of ``cases``) and one column per dropper (the order of
+    ``dropper_ids``)."""
+
+    cases: list[StudyCase] = Field(description="Variants outermost, then speeds in the request's order")
+    dropper_ids: list[str] = Field(description="The droppers assessed, 'span-k'")
+    positions_m: list[float] = Field(description="Their positions along the line [m]")
+    edge: list[str | None] = Field(description="'run-in' / 'run-out' for droppers in the edge spans, else null")
+    members: WholeInt = Field(description="Passages simulated per case (K)")
+    life_years: list[list[float | None]] = Field(
+        description="Expected life of each dropper in each case [years]; null: infinite"
+    )
+    life_years_p10: list[list[float | None]] = Field(description="P10 of the single passages' lives [years]")
+    life_years_p90: list[list[float | None]] = Field(description="P90 of the single passages' lives [years]")
+    damage_per_year: list[list[float]] = Field(description="Expected Miner damage per year")
+    damage_per_year_se: list[list[float]] = Field(description="Its standard error (docs/lives.md)")
+    curve: dict[str, Any] | None = Field(None, description="The S-N curve: name, illustrative, amplitude_unit")
+    warnings: list[str] = Field(default_factory=list, description="What to keep in mind reading these figures")
+    executor: str | None = Field(None, description="Where the passages ran: 'local' (process pool) or 'dask'")
+
+
 class StudyStatus(JobStatusBase):
     stage: Stage | None = Field(None, description="Stage running now")
-    result: dict[str, Any] | None = Field(None, description="Cases (variant, speed, critical dropper, lives)")
+    result: StudyResult | None = Field(None, description="Cases (variant, speed, critical dropper, lives)")
     links: dict[str, str] = Field(
         default_factory=dict, description="URLs of this job and, when it succeeded, of its plot"
     )

@@ -1,11 +1,12 @@
 """Optional API keys and job ownership.
 
-With ``DROPPERLIFE_API_KEYS`` set, mutating calls need a key in the ``X-API-Key`` header (none:
-401; a wrong one: 403). Each key has a name (``name=secret`` entries; a bare secret is named
-``key-<n>`` by its place in the list): a job remembers the name of the key that submitted it,
-and only that key, or one of ``DROPPERLIFE_ADMIN_KEYS``, may cancel or purge it (403
-otherwise). Reads, ``/health`` and the docs stay open unless ``DROPPERLIFE_PROTECT_READS`` is
-true. Keys are compared in constant time and never logged (only their names are stored).
+With ``DROPPERLIFE_API_KEYS`` set, every POST and DELETE (work submitted, computed or cancelled)
+needs a key in the ``X-API-Key`` header (none: 401; a wrong one: 403). Each key has a name
+(``name=secret`` entries; a bare secret is named ``key-<n>`` by its place in the list): a job
+remembers the name of the key that submitted it, and only that key, or one of
+``DROPPERLIFE_ADMIN_KEYS``, may cancel or purge it (403 otherwise). Reads, ``/health`` and the
+docs stay open unless ``DROPPERLIFE_PROTECT_READS`` is true. Keys are compared in constant time
+and never logged (only their names are stored).
 """
 
 from __future__ import annotations

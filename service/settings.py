@@ -62,7 +62,8 @@ class Settings(BaseSettings):
     job_timeout_s: float = Field(3600.0, gt=0, description="A job running longer fails")
     api_keys: Annotated[list[str], NoDecode] = Field(
         default_factory=list,
-        description="When set, mutating calls need one: name=secret entries (or bare secrets, named key-1, ...), "
+        description="When set, every POST and DELETE needs one: name=secret entries (or bare secrets, named "
+        "key-1, ...), "
         "comma-separated or a JSON list; a job can be cancelled or purged only with the key that submitted it",
     )
     admin_keys: Annotated[list[str], NoDecode] = Field(

@@ -23,7 +23,7 @@ from models.assessment import line_dropper_ids
 from models.simulation import SimulationResult, run_simulation
 
 from .convert import Simulation, simulation_from_request
-from .pipeline import ARRAYS, finite_or_none
+from .pipeline import ARRAYS, finite_or_none, wave_speed_warning
 from .schemas import SimulationRequest
 
 CONTACT_ARRAYS = ("time_s", "pantograph_position_m", "contact_force_n", "support_x_m")
@@ -88,7 +88,8 @@ def statistics_rows(result: SimulationResult) -> list[dict[str, Any]]:
 def summary_of(sim: Simulation, result: SimulationResult, histories: bool, executor: str) -> dict[str, Any]:
     cat = result.catenary
     rows = statistics_rows(result)
-    warnings = []
+    fast = wave_speed_warning(sim.line.contact, sim.train.speed_m_s, "the train")
+    warnings = [] if fast is None else [fast]
     for row in rows:
         where = f"pantograph {row['pantograph']}, section {row['section_m'][0]:g}-{row['section_m'][1]:g} m"
         if row["contact_loss_pct"] > 0:

@@ -26,6 +26,7 @@ from models._process import stop_pool, wait_result
 from models.assessment import AssessmentResult, member_pool, run_member, summarise
 
 from .convert import assessment_from_request
+from .pipeline import wave_speed_warning
 from .schemas import UNIFORM_LAYOUT, AssessmentRequest, StudyRequest
 
 
@@ -235,18 +236,46 @@ def run_study(req: StudyRequest, executor: Executor, report: Callable[[str, floa
 
 def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
     cases = []
+    first = outcome.results[0].assessment
+    warnings: list[str] = []
+    edge_cases: list[str] = []  # cases whose critical dropper lies in an edge span
     for c, r in zip(outcome.cases, outcome.results, strict=True):
-        crit = r.critical
-        j = int(crit[0]) if crit.size else int(np.argmax(r.lives.damage_per_year))
-        life = float(r.lives.life_years[j])
+        crit = r.critical  # the eligible droppers that do damage, most damaged first
+        where = f"{c['variant']} at {c['speed_kmh']:g} km/h"
+        j: int | None = int(crit[0]) if crit.size else None
+        if j is None and np.any(r.lives.damage_per_year > 0):
+            j = int(np.argmax(r.lives.damage_per_year))
+            edge_cases.append(where)
+        life = math.inf if j is None else float(r.lives.life_years[j])
+        fast = wave_speed_warning(r.assessment.line.contact, r.assessment.traffic[0].train.speed_m_s, where)
+        if fast is not None:
+            warnings.append(fast)
         cases.append(
             {
                 "variant": c["variant"],
                 "speed_kmh": c["speed_kmh"],
-                "critical_dropper": outcome.dropper_ids[j],
+                "critical_dropper": None if j is None else outcome.dropper_ids[j],
                 "min_life_years": None if not math.isfinite(life) else life,
                 "contact_force": c["contact_force"],
             }
+        )
+    if edge_cases:
+        warnings.append(
+            f"no dropper outside the run-in and run-out spans does damage in {len(edge_cases)} of {len(cases)} "
+            f"case(s) ({', '.join(edge_cases[:3])}{', ...' if len(edge_cases) > 3 else ''}): their critical_dropper "
+            "is the most damaged of the edge droppers, which see the model's start or end rather than the line "
+            "(model at least 11 spans before and 3 after the droppers to be assessed: docs/lives.md)"
+        )
+    elif any(outcome.results[0].edge) and not first.include_edges_in_critical:
+        warnings.append(
+            "droppers in the run-in and run-out spans (edge) see the model's start or end rather than the line and "
+            "are left out of each case's critical_dropper (options.include_edges_in_critical)"
+        )
+    curve = first.fatigue.curve
+    if curve.illustrative:
+        warnings.append(
+            f"S-N curve {curve.name!r} is illustrative (no public dropper S-N curve exists): lives are orders of "
+            "magnitude, not design values"
         )
 
     def table(values: npt.NDArray[np.float64]) -> list[list[float | None]]:
@@ -263,18 +292,18 @@ def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
         "life_years_p90": table(np.array([r.lives.life_years_p90 for r in outcome.results])),
         "damage_per_year": [[float(v) for v in r.lives.damage_per_year] for r in outcome.results],
         "damage_per_year_se": [[float(v) for v in r.lives.damage_per_year_se] for r in outcome.results],
+        "curve": {"name": curve.name, "illustrative": curve.illustrative, "amplitude_unit": curve.amplitude_unit},
+        "warnings": warnings,
     }
 
 
 def study_plot(summary: dict[str, Any]) -> bytes:
     import io
 
-    import matplotlib
+    from matplotlib.figure import Figure  # its own figure, no pyplot state shared between threads
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig = Figure(figsize=(9, 4))
+    ax = fig.subplots()
     cases = summary["cases"]
     life = np.array([[np.nan if v is None else v for v in row] for row in summary["life_years"]], dtype=float)
     inside = np.array([e is None for e in summary["edge"]])  # run-in and run-out droppers left out
@@ -292,7 +321,6 @@ def study_plot(summary: dict[str, Any]) -> bytes:
     ax.legend(fontsize=8)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
     return buf.getvalue()
 
 

@@ -131,6 +131,8 @@ def test_lives_statistics_and_the_critical_list(mix) -> None:  # type: ignore[no
     )
     np.testing.assert_array_equal(quiet.critical, crit[:3])
     stats = mix.contact_statistics()
+    # each pantograph's uplift over its own passage, as in a simulation (was missing: null in the API)
+    assert all(0.0 < s["uplift_passage_max_mm"] <= s["uplift_max_mm"] for s in stats)
     assert [(s["train_type"], s["pantograph"]) for s in stats] == [("single", 0), ("double", 0), ("double", 1)]
     assert all(s["std_over_members"]["mean_n"] >= 0 for s in stats)
 

@@ -32,6 +32,7 @@ def body(**changes: Any) -> dict[str, Any]:
 
 
 def test_health_and_openapi(client: TestClient) -> None:
+    assert client.head("/health").status_code == 200  # probes that send HEAD (was 405)
     assert client.get("/health").json()["status"] == "ok"
     spec = client.get("/openapi.json").json()
     ops = {op["operationId"] for path in spec["paths"].values() for op in path.values()}
@@ -612,3 +613,24 @@ def test_a_stored_request_round_trips_without_gaining_a_section() -> None:
     a = assessment_from_request(stress)
     assert a.fatigue.use_moments and a.fatigue.section is not None  # the default: the dropper wire, with bending
     assert a.fatigue.section.area_m2 == pytest.approx(9.6e-6, rel=1e-15)
+
+
+def test_a_train_beyond_70_percent_of_the_wave_speed_is_flagged() -> None:
+    """EN 50119: the line speed at most 70 % of the contact wire's wave speed (438 km/h on the
+    EN 50318 line, so 307 km/h)."""
+    from models.presets import EN50318_LINE
+    from service.convert import assessment_from_request
+    from service.pipeline import _warnings, wave_speed_warning
+    from service.schemas import AssessmentRequest
+
+    c_kmh = 3.6 * EN50318_LINE.contact.wave_speed_m_s
+    assert c_kmh == pytest.approx(3.6 * (20_000 / 1.35) ** 0.5)
+    assert wave_speed_warning(EN50318_LINE.contact, 300 / 3.6, "x") is None  # 68 %
+    assert "73 % of the contact wire's wave speed" in str(wave_speed_warning(EN50318_LINE.contact, 320 / 3.6, "x"))
+
+    def warnings_for(speed_kmh: float) -> list[str]:
+        body = {"train": {"speed_kmh": speed_kmh}, "traffic": {"trains_per_day": 10}}
+        return _warnings(assessment_from_request(AssessmentRequest.model_validate(body)), rows=[], contact=[])
+
+    assert not any("wave speed" in w for w in warnings_for(300))
+    assert any(w.startswith("train type 'train': 320 km/h is 73 %") for w in warnings_for(320))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -78,10 +79,14 @@ def test_the_status_filter_and_the_kinds_are_kept_apart(client: TestClient) -> N
     assert client.get("/v1/assessments?status=nonsense").status_code == 422
 
 
-@pytest.mark.parametrize("cursor", ["garbage", "WyJhIiwxXQ", "bnVsbA", "W3RydWUsICJ4Il0"])
+@pytest.mark.parametrize(
+    "cursor",
+    ["garbage", "WyJhIiwxXQ", "bnVsbA", "W3RydWUsICJ4Il0", base64.b64encode(b'[1e400, "y"]').decode()],
+)
 def test_a_cursor_the_service_did_not_give_is_400(client: TestClient, cursor: str) -> None:
-    r = client.get(f"/v1/assessments?cursor={cursor}")
+    r = client.get("/v1/assessments", params={"cursor": cursor})
     assert r.status_code == 400 and r.json()["detail"][0]["msg"].startswith("cursor:")
+    assert r.json()["detail"][0]["loc"] == ["query", "cursor"]
 
 
 def test_purge_removes_a_finished_job_and_its_files(client: TestClient) -> None:
@@ -111,6 +116,9 @@ def test_finished_results_carry_an_etag_and_answer_304(client: TestClient) -> No
         again = client.get(path, headers={"If-None-Match": tag})
         assert again.status_code == 304 and not again.content and again.headers["etag"] == tag
         assert client.get(path, headers={"If-None-Match": '"other"'}).status_code == 200
+        # RFC 9110 13.1.2: If-None-Match compares weakly, and * matches any current representation
+        for given in (f"W/{tag}", "*", f'"other", {tag}'):
+            assert client.get(path, headers={"If-None-Match": given}).status_code == 304, given
     # purged and run again, the job's results are new: so is its tag
     old = client.get(f"/v1/assessments/{job}").headers["etag"]
     client.delete(f"/v1/assessments/{job}?purge=true")

@@ -266,6 +266,53 @@ def test_a_key_given_twice_is_422(client: TestClient) -> None:
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "residue"]
 
 
+@pytest.mark.parametrize(
+    ("body", "reason"),
+    [
+        (b'{"force_n":' + b"[" * 1000 + b"]" * 1000 + b"}", "nested too deeply"),  # was 500
+        (b'{"force_n":[0,100,0],"x":"\xff"}', "not UTF-8"),  # was 400, no field
+        (b'{"force_n":[0,100,0],"seed":' + b"1" * 5000 + b"}", "4300 digits"),
+    ],
+)
+def test_a_body_json_cannot_read_is_422_at_the_body(client: TestClient, body: bytes, reason: str) -> None:
+    for path in ("/v1/fatigue", "/v1/assessments"):
+        r = client.post(path, content=body, headers=JSON)
+        assert r.status_code == 422, (path, r.status_code)
+        (detail,) = r.json()["detail"]
+        assert detail["loc"] == ["body"] and reason in detail["msg"]
+
+
+def test_a_dropper_selection_of_no_dropper_is_422(client: TestClient) -> None:
+    base = {"line": {"n_spans": 3}, "train": {"speed_kmh": 250}, "traffic": {"trains_per_day": 10}}
+    for droppers, loc in (
+        ({"ids": []}, ["body", "options", "droppers", "ids"]),  # was a job that failed with an IndexError
+        ({"ids": ["1-1"], "spans": [2, 3]}, ["body", "options", "droppers"]),
+    ):
+        r = client.post("/v1/assessments", json={**base, "options": {"droppers": droppers}})
+        assert r.status_code == 422, droppers
+        assert r.json()["detail"][0]["loc"] == loc
+
+
+def test_a_study_within_the_passage_limit_and_keeping_its_droppers(client: TestClient) -> None:
+    study = {
+        "line": {"n_spans": 3},
+        "speeds_kmh": [200, 210, 220, 230, 240, 250, 260, 270, 280],
+        "traffic": {"trains_per_day": 50},
+        "options": {"droppers": {"spans": [2, 2]}, "ensemble": {"members": 64}},
+    }
+    r = client.post("/v1/studies", json=study)  # 9 x 64 = 576 passages > 512 (was accepted)
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "speeds_kmh"]
+    assert "576 simulated passages" in r.json()["detail"][0]["msg"]
+    variant = {"name": "v", "line": {"dropper_positions_m": [5, 17.5, 30, 42.5, 55]}}
+    r = client.post(
+        "/v1/studies",
+        json={**study, "speeds_kmh": [230], "options": {"droppers": {"spans": [2, 2]}, "ensemble": {"members": 2}},
+              "variants": [variant]},
+    )  # fmt: skip
+    assert r.status_code == 422  # was accepted, then failed with numpy's text
+    assert r.json()["detail"][0]["loc"] == ["body", "variants", 0, "line"]
+
+
 @pytest.mark.parametrize("content_type", ["text/plain", "application/x-www-form-urlencoded", None])
 def test_a_body_that_is_not_declared_json_is_415(client: TestClient, content_type: str | None) -> None:
     headers = {} if content_type is None else {"content-type": content_type}
@@ -612,3 +659,22 @@ def test_a_huge_span_count_is_422_not_a_line_that_fills_the_memory(client: TestC
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "line", "n_spans"], r.text
     with pytest.raises(ValueError, match=r"^n_spans: must be <= 1000"):
         dataclasses.replace(EN50318_LINE, n_spans=int(n_spans))
+
+
+@pytest.mark.parametrize(
+    ("names", "loc"),
+    [
+        (["é", "e\u0301"], ["body", "traffic", "types", 1, "name"]),  # the same name, NFC and NFD
+        (["a", "a "], ["body", "traffic", "types", 1, "name"]),  # the same name, a trailing space
+        (["   "], ["body", "traffic", "types", 0, "name"]),
+        (["a\nb"], ["body", "traffic", "types", 0, "name"]),
+        (["a\x00"], ["body", "traffic", "types", 0, "name"]),
+    ],
+)
+def test_train_type_names_that_look_alike_or_hold_control_characters_are_422(
+    client: TestClient, names: list[str], loc: list[object]
+) -> None:
+    types = [{"name": n, "trains_per_day": 10, "train": {"speed_kmh": 250}} for n in names]
+    r = client.post("/v1/assessments", json={"line": {"n_spans": 3}, "traffic": {"types": types}})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"] == loc

@@ -167,13 +167,17 @@ BAD = [
     ({"contact_force_filter": {"cutoff_hz": 0}}, ["body", "options", "contact_force_filter", "cutoff_hz"], "greater"),
     ({"pantograph_start": "somewhere"}, ["body", "options", "pantograph_start"], "'all_on_wire'"),
     ({"run_in_m": -1}, ["body", "options", "run_in_m"], "greater than or equal to 0"),
-    ({"run_in_m": 500}, ["run_in_m"], "must lie on the modelled wire"),
+    (
+        {"run_in_m": 500},
+        ["run_in_m"],
+        "must be at most 120 m: the modelled wire (anchor spans included) ends 120 m before",
+    ),
     (  # the leader 10 m before the line, the trailer 70 m: past the 60 m anchor span
         {"sections_m": [[0, 120]], "pantograph_start": "all_on_wire", "run_in_m": 10},
         ["run_in_m"],
         "the last pantograph starts 60 m behind run_from_m",
     ),
-    ({"run_out_m": 500}, ["run_out_m"], "must lie in"),
+    ({"run_out_m": 500}, ["run_out_m"], "ends 120 m after the analysis sections (60-180 m), got 500 m"),
 ]
 
 

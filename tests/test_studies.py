@@ -97,6 +97,7 @@ def test_bad_studies_answer_422(tmp_path: Path) -> None:
         for body, loc in [
             ({**STUDY, "speeds_kmh": []}, ["speeds_kmh"]),
             ({**STUDY, "speeds_kmh": [200, -5]}, ["speeds_kmh", 1]),
+            ({**STUDY, "speeds_kmh": [230, 230]}, ["speeds_kmh"]),  # the same case twice (was accepted)
             ({**STUDY, "variants": [{"name": "low", "line": {"system_height_m": 0.5}}]}, ["variants", 0]),
             ({k: v for k, v in STUDY.items() if k != "traffic"}, ["traffic"]),
         ]:
@@ -131,3 +132,7 @@ def test_a_study_over_http_on_the_local_pool_and_on_dask(tmp_path: Path) -> None
     cases = results["local"]["cases"]
     assert [c["speed_kmh"] for c in cases] == [230, 300]
     assert cases[1]["min_life_years"] < cases[0]["min_life_years"]
+    # a 3-span line: every dropper is in an edge span, and the result says so (it was silent)
+    warnings = results["local"]["warnings"]
+    assert any("2 of 2 case(s)" in w and "most damaged of the edge droppers" in w for w in warnings)
+    assert any("illustrative" in w for w in warnings) and results["local"]["curve"]["illustrative"] is True

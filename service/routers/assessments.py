@@ -267,7 +267,12 @@ def _dropper_index(store: JobStore, job_id: str, dropper_id: str) -> int:
 @router.get(
     "/{job_id}/droppers/{dropper_id}/histories.csv",
     operation_id="exportDropperHistories",
-    summary="One dropper's multibody force and moment histories (one passage, full resolution) as CSV",
+    summary="One dropper's multibody force and moment histories (one passage: the output samples every "
+    "0.5 ms of its multibody window) as CSV",
+    description="The samples the multibody model outputs, every 0.5 ms over the dropper's window. Its rainflow "
+    "count uses more: both extremes of every interval (no peak between samples is lost) and the FEM force outside "
+    "the window, so counting these samples again gives a slightly smaller damage (about 2 % on 7-1 of the "
+    "reference line); cycles.csv holds the cycles the damage comes from.",
     response_class=Response,
     responses=jobs.CSV_RESPONSE,
 )

@@ -8,6 +8,7 @@ import binascii
 import dataclasses
 import hashlib
 import json
+import math
 from collections.abc import Callable
 from typing import Annotated, Any
 from urllib.parse import urlencode
@@ -89,14 +90,25 @@ def encode_cursor(job: JobRecord) -> str:
     return base64.urlsafe_b64encode(json.dumps([job.created_at, job.id]).encode()).decode().rstrip("=")
 
 
+class CursorError(HTTPException):
+    """400 for a cursor this service did not give, located at the query's ``cursor``."""
+
+    loc = ("query", "cursor")
+
+    def __init__(self) -> None:
+        super().__init__(400, detail="cursor: not a cursor this service gave (use the page's next link)")
+
+
 def decode_cursor(cursor: str) -> tuple[float, str]:
     try:
         created_at, job_id = json.loads(base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)))
         if isinstance(created_at, bool) or not isinstance(created_at, int | float) or not isinstance(job_id, str):
             raise ValueError
+        if not math.isfinite(created_at):  # json reads 1e400 as inf: no job was created then
+            raise ValueError
         return float(created_at), job_id
     except (ValueError, TypeError, binascii.Error, UnicodeDecodeError):
-        raise HTTPException(400, detail="cursor: not a cursor this service gave (use the page's next link)") from None
+        raise CursorError from None
 
 
 def page(
@@ -142,8 +154,11 @@ def cache_headers(job: JobRecord, part: str = "") -> dict[str, str]:
 
 
 def client_has(request: Request, tag: str) -> bool:
-    """The request's If-None-Match names ``tag``."""
-    return tag in [t.strip() for t in request.headers.get("if-none-match", "").split(",")]
+    """The request's If-None-Match names ``tag``, by the weak comparison RFC 9110 13.1.2 asks for
+    (``W/"x"`` matches ``"x"``), or is ``*``."""
+    given = [t.strip() for t in request.headers.get("if-none-match", "").split(",")]
+    opaque = tag.removeprefix("W/")
+    return "*" in given or any(t.removeprefix("W/") == opaque for t in given if t)
 
 
 def cached(request: Request, response: Response, job: JobRecord) -> Response | None:

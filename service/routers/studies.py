@@ -6,7 +6,9 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Request, Response
 
-from ..convert import SpecError, assessment_from_request, check_statics
+from models.assessment import line_dropper_ids, selected_droppers
+
+from ..convert import LimitError, SpecError, assessment_from_request, check_statics
 from ..deps import RunnerDep, SettingsDep, StoreDep
 from ..middleware import JsonRoute
 from ..schemas import EXAMPLE_STUDY, StudyPage, StudyRequest, StudyStatus
@@ -47,6 +49,8 @@ def create_study(
     if len(set(names)) != len(names) or "base" in names:
         raise SpecError(("variants",), "variant names must be distinct and not 'base'")
     built: set[str] = set()
+    runs = 0
+    base_ids: tuple[str, ...] | None = None
     for name, _, case in case_requests(req):
         prefix: tuple[str | int, ...] = () if name == "base" else ("variants", names.index(name))
         try:
@@ -57,6 +61,25 @@ def create_study(
                 built.add(name)
         except SpecError as exc:
             raise SpecError((*prefix, *exc.loc), exc.msg, exc.kind) from exc
+        runs += a.ensemble.members * len(a.traffic)
+        all_ids = line_dropper_ids(a.line)
+        ids = tuple(all_ids[i] for i in selected_droppers(a))
+        if base_ids is None:
+            base_ids = ids
+        elif ids != base_ids:
+            raise SpecError(
+                (*prefix, "line"),
+                f"a variant must keep the droppers the study assesses ({len(base_ids)} on the base line, "
+                f"{len(ids)} here, or other ids): its cases are compared dropper by dropper; "
+                "study a line of another layout as a study of its own",
+            )
+    if runs > settings.max_member_runs:
+        raise LimitError(
+            ("speeds_kmh",),
+            f"{len(req.speeds_kmh)} speeds x {1 + len(names)} lines x {a.ensemble.members} members = {runs} "
+            f"simulated passages exceed the limit of {settings.max_member_runs} of one job "
+            "(DROPPERLIFE_MAX_MEMBER_RUNS): fewer speeds, variants or members",
+        )
     return _status(jobs.submit(store, runner, settings, response, req, KIND, router.prefix, caller.name))
 
 
