@@ -514,6 +514,15 @@ def _group_progress(report: Report, first: int, size: int, total: int, fraction:
     report("droppers", (first + fraction * size) / total)
 
 
+FATIGUE_FIELDS = {
+    "ultimate": "fatigue.mean_stress.ultimate",
+    "walker_gamma": "fatigue.mean_stress.walker_gamma",
+    "force_n": "fatigue.curve",  # a load whose damage leaves the float range: the curve's units
+    "moment_nm": "fatigue.section",
+}
+"""Where an error of :func:`fatigue.assess_history` on a dropper's loads points in an assessment."""
+
+
 def dropper_fatigue(
     fat: FatigueSetup, cat: CatenaryResult, mb: DropperResult, k: int, d: int
 ) -> tuple[dict[str, FatigueAssessment], FloatArray, float]:
@@ -530,16 +539,22 @@ def dropper_fatigue(
         forces.append(history)
         moment = spliced_history(mb, cat, k, f"{end}_moment", steps) if fat.use_moments else None
         moving = moving_part(history, moment)
-        per_end[end] = assess_history(
-            history[moving],
-            None if moment is None else moment[moving],
-            curve=fat.curve,
-            section=fat.section,
-            mean_stress=fat.mean_stress,
-            residue="repeat",
-            safety_factor_load=fat.safety_factor_load,
-            safety_factor_life=fat.safety_factor_life,
-        )
+        try:
+            per_end[end] = assess_history(
+                history[moving],
+                None if moment is None else moment[moving],
+                curve=fat.curve,
+                section=fat.section,
+                mean_stress=fat.mean_stress,
+                residue="repeat",
+                safety_factor_load=fat.safety_factor_load,
+                safety_factor_life=fat.safety_factor_life,
+            )
+        except ValueError as exc:  # named as the assessment's field, with the dropper it met
+            field, _, reason = str(exc).partition(": ")
+            span = int(cat.dropper_span[d])
+            which = dropper_id(span, int(np.sum(cat.dropper_span[:d] == span)) + 1)
+            raise ValueError(f"{FATIGUE_FIELDS.get(field, field)}: {reason} (dropper {which}, {end} clamp)") from exc
     both = np.concatenate(forces)
     # the FEM row's stored part and its two plateaus, not its n_steps samples (which would make
     # this linear in the line per dropper, the fatigue stage quadratic)

@@ -222,7 +222,19 @@ def test_the_contact_statistics_use_the_assessments_filter() -> None:
     np.testing.assert_array_equal(ideal.damage, filtered.damage)
     draws = member_draws(one, 0, 0)
     cat = simulate(one.line, draws.train, one.settings)
-    expected = evaluate(cat, analysis_section_m(one), force_filter=butter).as_dict()
+    stats = evaluate(cat, analysis_section_m(one), force_filter=butter)
+    expected = {**stats.as_dict(), "uplift_passage_max_mm": stats.uplift_passage_max_mm}
     assert filtered.contact[0] == {"pantograph": 0, **expected}
     assert filtered.contact[0]["std_n"] != ideal.contact[0]["std_n"]
     assert filtered.contact[0]["mean_n"] == pytest.approx(ideal.contact[0]["mean_n"], abs=0.1)  # kept over the run
+
+
+def test_a_fatigue_error_on_a_droppers_loads_names_the_assessments_field_and_the_dropper() -> None:
+    from fatigue import MeanStressCorrection
+
+    goodman = FatigueSetup(
+        preset_curve("illustrative-dropper-load-k5"), mean_stress=MeanStressCorrection("goodman", ultimate=10.0)
+    )  # a mean force of some 100 N is beyond an ultimate of 10 N: Goodman is undefined there
+    a = dataclasses.replace(small(SINGLE, members=2), fatigue=goodman, dropper_ids=("2-1",))
+    with pytest.raises(ValueError, match=r"^fatigue\.mean_stress\.ultimate: .*\(dropper 2-1, top clamp\)$"):
+        run_member(a, 0, 0)

@@ -65,6 +65,14 @@ def finished(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[TestCli
         yield c, job, progress
 
 
+def test_a_listed_simulation_has_the_links_of_the_job_itself(finished: tuple[TestClient, str, Quiet]) -> None:
+    c, job, _ = finished
+    own = c.get(f"/v1/simulations/{job}").json()["links"]
+    assert {"support_uplift_csv", "dropper_force_plot"} <= set(own)
+    (item,) = [i for i in c.get("/v1/simulations").json()["items"] if i["id"] == job]
+    assert item["links"] == own and item["summary"] is None  # was the contact-force plot only
+
+
 def read_csv(text: str) -> list[dict[str, str]]:
     return list(csv.DictReader(io.StringIO(text)))
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import base64
 import binascii
-import dataclasses
 import hashlib
 import json
 import math
@@ -190,10 +189,16 @@ def listing(
     base_path: str,
     to_status: Callable[[JobRecord], Any],
 ) -> dict[str, Any]:
-    """A page's fields (items without their summaries, next_cursor, links) for the page model."""
+    """A page's fields (items without their summaries, next_cursor, links) for the page model.
+    Each item's links are those of the job itself (built from its summary, then left out)."""
     items, next_cursor = page(store, kind, status, limit, cursor)
+
+    def without_summary(job: JobRecord) -> Any:
+        full = to_status(job)
+        return full.model_copy(update=dict.fromkeys(set(type(full).model_fields) & {"summary", "result"}))
+
     return {
-        "items": [to_status(dataclasses.replace(j, summary=None)) for j in items],
+        "items": [without_summary(j) for j in items],
         "next_cursor": next_cursor,
         "links": {"next": next_link(base_path, status, limit, next_cursor)},
     }
