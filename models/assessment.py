@@ -87,6 +87,9 @@ def default_speed_sigma_m_s(speed_m_s: float) -> float:
     return min(DEFAULT_SPEED_SIGMA_M_S, 0.1 * speed_m_s)
 
 
+MAX_DROPPER_SEGMENTS = 1000
+"""Most segments of a dropper chain (120 already converges the end moments: docs/dropper.md)."""
+
 DEFAULT_MEMBERS = 32
 """Passages per train type (docs/lives.md, Precision: on the reference line the standard error
 of the five most critical droppers' expected damage is below 10 % from 32 members on: 7.4 % for
@@ -257,6 +260,7 @@ class Assessment:
     Not on a line with stitch wires."""
 
     def __post_init__(self) -> None:
+        self._check_types()
         object.__setattr__(self, "traffic", tuple(self.traffic))
         require(len(self.traffic) >= 1, "traffic", "needs at least one train type")
         names = [t.name for t in self.traffic]
@@ -302,11 +306,70 @@ class Assessment:
                     f"needs trains slower than the wires' waves ({c:.1f} m/s); train type {i} ({t.name!r}) runs at "
                     f"{t.train.speed_m_s:g} m/s",
                 )
+        self._check_selection()
         if self.in_service is not None and self.in_service.consumed_damage:
             all_ids = line_dropper_ids(self.line)
             assessed = {all_ids[i] for i in selected_droppers(self)}
             for key, _ in self.in_service.consumed_damage:
                 require(key in assessed, "in_service.consumed_damage", f"no dropper {key!r} among those assessed")
+
+    def _check_types(self) -> None:
+        """Each field of the type it must have (a ValueError naming it, before anything runs)."""
+        for name, kind in (
+            ("line", Line),
+            ("fatigue", FatigueSetup),
+            ("settings", SimulationSettings),
+            ("ensemble", Ensemble),
+            ("contact_force_filter", ContactForceFilter),
+        ):
+            value = getattr(self, name)
+            require(isinstance(value, kind), name, f"must be a {kind.__name__}, got {value!r}")
+        require(
+            isinstance(self.traffic, tuple | list) and all(isinstance(t, TrainType) for t in self.traffic),
+            "traffic",
+            f"must be a tuple of TrainType, got {self.traffic!r}",
+        )
+        require(
+            self.in_service is None or isinstance(self.in_service, InService),
+            "in_service",
+            f"must be None or an InService, got {self.in_service!r}",
+        )
+        for name in ("include_edges_in_critical", "stepping_window"):
+            require(isinstance(getattr(self, name), bool), name, f"must be True or False, got {getattr(self, name)!r}")
+        segments = self.dropper_segments
+        require(
+            isinstance(segments, int) and not isinstance(segments, bool) and 2 <= segments <= MAX_DROPPER_SEGMENTS,
+            "dropper_segments",
+            f"must be an integer in [2, {MAX_DROPPER_SEGMENTS}], got {segments!r}",
+        )
+
+    def _check_selection(self) -> None:
+        """The droppers and spans asked for exist, and select at least one dropper."""
+        n = self.line.n_spans
+        for name in ("dropper_spans", "analysis_spans"):
+            value = getattr(self, name)
+            if value is not None:
+                whole = isinstance(value, tuple | list) and len(value) == 2
+                whole = whole and all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in value)
+                require(
+                    whole and 1 <= value[0] <= value[1] <= n,
+                    name,
+                    f"must be two whole span numbers (first, last) with 1 <= first <= last <= {n}, got {value!r}",
+                )
+        if self.dropper_ids is not None:
+            require(
+                isinstance(self.dropper_ids, tuple | list) and len(self.dropper_ids) >= 1,
+                "dropper_ids",
+                f"must be None or a non-empty tuple of ids such as '5-3', got {self.dropper_ids!r}",
+            )
+            known = set(line_dropper_ids(self.line))
+            for i, d in enumerate(self.dropper_ids):
+                require(d in known, f"dropper_ids[{i}]", f"unknown dropper id {d!r} (ids are 'span-k', e.g. '5-3')")
+        require(
+            selected_droppers(self).size > 0,
+            "dropper_ids",
+            "selects no dropper: none of the ids lies in dropper_spans",
+        )
 
     @property
     def passages_per_year(self) -> FloatArray:

@@ -25,6 +25,9 @@ from .dropper_wire import (
 )
 from .line import GRAVITY_M_S2, require, require_finite, require_positive
 
+MAX_SEGMENTS = 1000
+"""Most segments of one chain (its explicit part steps at a time step that falls as 1 / n^2)."""
+
 
 @dataclass(frozen=True)
 class ChainSettings:
@@ -46,6 +49,11 @@ class ChainSettings:
 
     def __post_init__(self) -> None:
         _require_int(self.n_segments, "n_segments", 2)
+        require(
+            self.n_segments <= MAX_SEGMENTS,
+            "n_segments",
+            f"must be at most {MAX_SEGMENTS} (120 converges the end moments), got {self.n_segments}",
+        )
         require_finite(self.safety_factor, "safety_factor")
         require(
             0.0 < self.safety_factor <= 1.0,

@@ -65,6 +65,7 @@ MAX_SPAN_LENGTH_M = 1000.0
 MAX_SYSTEM_HEIGHT_M = 20.0
 MAX_DROPPER_STIFFNESS_N_M = 1.0e8
 MAX_POINT_MASS_KG = 1000.0
+MAX_ANCHOR_SPANS = 10
 MAX_SUPPORT_STIFFNESS_N_M = 1.0e12
 MIN_DROPPER_GAP_M = 0.05
 """Least distance of a dropper from a support or another dropper: a clamp is ~5 cm long."""
@@ -302,9 +303,11 @@ class Line:
             require_positive(self.mw_support_stiffness_n_m, "mw_support_stiffness_n_m")
             require_at_most(self.mw_support_stiffness_n_m, MAX_SUPPORT_STIFFNESS_N_M, "mw_support_stiffness_n_m")
         require(
-            isinstance(self.anchor_spans, int) and self.anchor_spans >= 0,
+            isinstance(self.anchor_spans, int)
+            and not isinstance(self.anchor_spans, bool)
+            and 0 <= self.anchor_spans <= MAX_ANCHOR_SPANS,
             "anchor_spans",
-            f"must be an integer >= 0, got {self.anchor_spans!r}",
+            f"must be an integer in [0, {MAX_ANCHOR_SPANS}], got {self.anchor_spans!r}",
         )
         require(
             self.end_condition in ("pinned", "absorbing"),

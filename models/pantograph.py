@@ -35,6 +35,10 @@ MAX_MASS_KG = 1000.0
 MAX_STIFFNESS_N_M = 1.0e8
 MAX_DAMPING_N_S_M = 1.0e6
 MAX_UPLIFT_N = 1000.0
+MAX_SPEED_M_S = 250.0
+"""900 km/h: above any train run on a catenary (the record, 574.8 km/h, is 160 m/s)."""
+MAX_OFFSET_M = 2000.0
+"""The longest distance between two pantographs of one train (a double unit: about 200 m)."""
 """Largest static force, aerodynamic term or mean uplift (static + aerodynamic) at the speed."""
 PLAUSIBLE = "beyond any pantograph built; check the units"
 
@@ -209,6 +213,17 @@ class Train:
 
     def __post_init__(self) -> None:
         require_positive(self.speed_m_s, "speed_m_s")
+        require_at_most(self.speed_m_s, MAX_SPEED_M_S, "speed_m_s", "900 km/h, beyond any train; check the units")
+        require(
+            isinstance(self.pantographs, tuple | list) and all(isinstance(p, Pantograph) for p in self.pantographs),
+            "pantographs",
+            f"must be a tuple of Pantograph, got {self.pantographs!r}",
+        )
+        require(
+            isinstance(self.pantograph_offsets_m, tuple | list),
+            "pantograph_offsets_m",
+            f"must be a tuple of offsets [m], one per pantograph, got {self.pantograph_offsets_m!r}",
+        )
         object.__setattr__(self, "pantographs", tuple(self.pantographs))
         object.__setattr__(self, "pantograph_offsets_m", tuple(float(o) for o in self.pantograph_offsets_m))
         require(len(self.pantographs) >= 1, "pantographs", "needs at least one pantograph")
@@ -219,6 +234,7 @@ class Train:
         )
         for i, off in enumerate(self.pantograph_offsets_m):
             require_non_negative(off, f"pantograph_offsets_m[{i}]")
+            require_at_most(off, MAX_OFFSET_M, f"pantograph_offsets_m[{i}]", "beyond any train; check the units")
         require(
             self.pantograph_offsets_m[0] == 0.0,
             "pantograph_offsets_m[0]",

@@ -46,6 +46,7 @@ def test_wire_rejects(kwargs: dict[str, float], field: str) -> None:
         ({"n_segments": 1}, "n_segments"),
         ({"n_segments": 2.0}, "n_segments"),
         ({"n_segments": True}, "n_segments"),
+        ({"n_segments": 10**7}, "n_segments"),
         ({"safety_factor": 0.0}, "safety_factor"),
         ({"safety_factor": 1.2}, "safety_factor"),
         ({"time_step_s": 0.0}, "time_step_s"),

@@ -46,6 +46,8 @@ def test_wire(kwargs: dict[str, float], field: str) -> None:
         ({"steady_arm": SteadyArm(mass_kg=1.0, vertical_stiffness_n_m=0.0)}, None),
         ({"mw_support_stiffness_n_m": 0.0}, "mw_support_stiffness_n_m"),
         ({"anchor_spans": -1}, "anchor_spans"),
+        ({"anchor_spans": 10**9}, "anchor_spans"),
+        ({"anchor_spans": True}, "anchor_spans"),
         ({"end_condition": "free"}, "end_condition"),
         ({"rayleigh_alpha_1_s": -1.0}, "rayleigh_alpha_1_s"),
         ({"rayleigh_beta_s": -1e-4}, "rayleigh_beta_s"),
@@ -108,6 +110,15 @@ def test_pantograph(changes: dict[str, Any], field: str) -> None:
             {"pantographs": (EN50318_PANTOGRAPH,) * 3, "pantograph_offsets_m": (0.0, 200.0, 100.0)},
             r"pantograph_offsets_m\[2\]",
         ),
+        # beyond any train (were run: 1e9 m/s took two steps; a 1e7 m offset ~1e8 steps)
+        ({"speed_m_s": 1e9}, "speed_m_s: must be <= 250"),
+        (
+            {"pantographs": (EN50318_PANTOGRAPH,) * 2, "pantograph_offsets_m": (0.0, 1e7)},
+            r"pantograph_offsets_m\[1\]: must be <= 2000",
+        ),
+        ({"pantographs": (None,)}, "pantographs: must be a tuple of Pantograph"),
+        ({"pantographs": EN50318_PANTOGRAPH}, "pantographs: must be a tuple of Pantograph"),
+        ({"pantograph_offsets_m": 0.0}, "pantograph_offsets_m: must be a tuple"),
     ],
 )
 def test_train(kwargs: dict[str, Any], field: str) -> None:

@@ -168,6 +168,26 @@ def test_remaining_life_and_the_edges() -> None:
             {"dropper_spans": (2, 3), "in_service": InService(years=1.0, consumed_damage=(("1-1", 0.1),))},
             "in_service.consumed_damage",
         ),
+        # said when the assessment is built, not after a member's catenary ran (or never)
+        ({"dropper_ids": ("9-9",)}, "dropper_ids[0]"),
+        ({"dropper_ids": ("2-1", "2-99")}, "dropper_ids[1]"),  # was dropped silently
+        ({"dropper_ids": ()}, "dropper_ids"),
+        ({"dropper_ids": ("1-1",), "dropper_spans": (2, 3)}, "dropper_ids"),  # was an IndexError
+        ({"dropper_spans": (5, 9)}, "dropper_spans"),
+        ({"dropper_spans": (2, 1)}, "dropper_spans"),
+        ({"dropper_spans": (1.5, 2)}, "dropper_spans"),
+        ({"analysis_spans": (0, 5)}, "analysis_spans"),
+        ({"dropper_segments": 1}, "dropper_segments"),
+        ({"dropper_segments": True}, "dropper_segments"),
+        ({"dropper_segments": 30.5}, "dropper_segments"),
+        ({"fatigue": None}, "fatigue"),
+        ({"settings": None}, "settings"),
+        ({"line": 5}, "line"),
+        ({"traffic": (5,)}, "traffic"),
+        ({"traffic": SINGLE}, "traffic"),
+        ({"contact_force_filter": "ideal"}, "contact_force_filter"),
+        ({"stepping_window": "yes"}, "stepping_window"),
+        ({"include_edges_in_critical": "no"}, "include_edges_in_critical"),
     ],
 )
 def test_bad_assessments_name_the_field(change: dict[str, object], field: str) -> None:
