@@ -6,7 +6,7 @@
 #   curl -s http://127.0.0.1:8000/ready                # "dask": {"ok": true, "workers": 2}
 #
 # Scale the workers with `--scale worker=N` (docker-compose v1 ignores deploy.replicas); give each worker 1 thread (the passages are
-# CPU-bound processes' work) and about 0.5 GiB (1.2 GiB on 40-span lines). The scheduler is
+# CPU-bound processes' work) and about 0.3 GiB (0.8 GiB on 40-span lines: docs/deploy.md). The scheduler is
 # reachable only inside the compose network. scripts/compose-smoke.sh runs a study through it and
 # checks it equals the local pool's.
 services:

@@ -466,7 +466,16 @@ def simulate_line(
         f"must be the simulated Line (compliant clamps) or 'rigid', got {clamps!r}",
     )
     n_all = catenary.dropper_length_m.size
-    idx = np.arange(n_all) if droppers is None else np.asarray(list(droppers), dtype=np.int64)
+    if droppers is not None:
+        given = list(droppers)
+        for k, i in enumerate(given):
+            require(
+                isinstance(i, int | np.integer) and not isinstance(i, bool | np.bool_),
+                f"droppers[{k}]",
+                f"must be a whole dropper index, got {i!r}",
+            )
+        require(len(set(int(i) for i in given)) == len(given), "droppers", "each dropper at most once")
+    idx = np.arange(n_all) if droppers is None else np.asarray(given, dtype=np.int64)
     require(idx.size >= 1, "droppers", "select at least one dropper")
     for i in idx:
         require(0 <= int(i) < n_all, "droppers", f"index {int(i)} outside 0..{n_all - 1}")

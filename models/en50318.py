@@ -206,6 +206,17 @@ def evaluate(
             "cutoff_hz",
             "give the cut-off in force_filter.cutoff_hz when a force_filter is given",
         )
+    n_p = result.contact_force_n.shape[0]
+    require(
+        isinstance(pantograph, int | np.integer) and not isinstance(pantograph, bool) and 0 <= pantograph < n_p,
+        "pantograph",
+        f"must be a pantograph index in 0..{n_p - 1} (0: the leading one), got {pantograph!r}",
+    )
+    require(
+        isinstance(section_m, tuple | list) and len(section_m) == 2,
+        "section_m",
+        f"must be (start, end) [m], got {section_m!r}",
+    )
     start, end = section_m
     require(end > start, "section_m", f"end must exceed start, got {section_m}")
     force = result.contact_force_n[pantograph]

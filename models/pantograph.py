@@ -42,6 +42,15 @@ MAX_OFFSET_M = 2000.0
 """Largest static force, aerodynamic term or mean uplift (static + aerodynamic) at the speed."""
 PLAUSIBLE = "beyond any pantograph built; check the units"
 
+
+def _require_numbers(values: object, name: str) -> None:
+    """A tuple (or list) of finite real numbers (``True`` and ``"7.2"`` are not numbers)."""
+    if not isinstance(values, tuple | list | np.ndarray):
+        raise ValueError(f"{name}: must be a tuple of numbers, got {values!r}")
+    for i, v in enumerate(values):
+        require_finite(v, f"{name}[{i}]")
+
+
 AeroLocation = Literal["lowest_mass", "head", "split"]
 ForceReference = Literal["design_height", "start"]
 
@@ -85,7 +94,8 @@ class Pantograph:
     a static force on the line; where its springs are relaxed is not part of EN 50318:2002)."""
 
     def __post_init__(self) -> None:
-        for attr in ("masses_kg", "stiffnesses_n_m", "dampings_n_s_m"):
+        for attr in ("masses_kg", "stiffnesses_n_m", "dampings_n_s_m", "aero_split"):
+            _require_numbers(getattr(self, attr), attr)
             object.__setattr__(self, attr, tuple(float(v) for v in getattr(self, attr)))
         n = len(self.masses_kg)
         require(n >= 1, "masses_kg", "needs at least one mass (the head)")
@@ -219,11 +229,7 @@ class Train:
             "pantographs",
             f"must be a tuple of Pantograph, got {self.pantographs!r}",
         )
-        require(
-            isinstance(self.pantograph_offsets_m, tuple | list),
-            "pantograph_offsets_m",
-            f"must be a tuple of offsets [m], one per pantograph, got {self.pantograph_offsets_m!r}",
-        )
+        _require_numbers(self.pantograph_offsets_m, "pantograph_offsets_m")
         object.__setattr__(self, "pantographs", tuple(self.pantographs))
         object.__setattr__(self, "pantograph_offsets_m", tuple(float(o) for o in self.pantograph_offsets_m))
         require(len(self.pantographs) >= 1, "pantographs", "needs at least one pantograph")

@@ -41,8 +41,8 @@ TAGS = [
         "description": "The catenary-pantograph simulation alone: EN 50318 statistics and histories, as jobs.",
     },
     {"name": "fatigue", "description": "Damage and life from measured loads, answered at once."},
-    {"name": "presets", "description": "Lines, pantographs and S-N curves the service knows."},
-    {"name": "health", "description": "Liveness."},
+    {"name": "presets", "description": "Lines, pantographs, wire types and S-N curves the service knows."},
+    {"name": "health", "description": "Liveness (/health), readiness (/ready) and Prometheus metrics (/metrics)."},
 ]
 
 DESCRIPTION = """

@@ -222,8 +222,8 @@ class LineSpec(Strict):
     )
     n_spans: Annotated[int, Field(ge=1, le=ml.MAX_SPANS), BeforeValidator(integral_float_to_int)] | None = Field(
         None,
-        description="Number of spans of the line; with the anchor spans at most the server's DROPPERLIFE_MAX_SPANS "
-        "(60 by default)",
+        description="Number of spans of the line (the anchor spans not counted); at most the server's "
+        "DROPPERLIFE_MAX_SPANS (60 by default)",
     )
     span_length_m: float | None = Field(None, gt=0, le=ml.MAX_SPAN_LENGTH_M, description="Span length [m]")
     dropper_positions_m: (

@@ -206,3 +206,18 @@ def test_line_mode_converges_with_the_step(catenary) -> None:
     for (p1, d1), (p2, d2) in zip(measures[0], measures[1], strict=True):
         assert abs(p2 / p1 - 1) < 0.03
         assert abs(d2 / d1 - 1) < 0.03
+
+
+@pytest.mark.parametrize(
+    ("droppers", "field"),
+    [
+        ([1.7], r"droppers\[0\]: must be a whole dropper index"),  # was dropper 1
+        ([True], r"droppers\[0\]: must be a whole dropper index"),  # was dropper 1
+        ([1, 1], "droppers: each dropper at most once"),  # was dropper 1 twice
+        ([], "droppers: select at least one dropper"),
+        ([90], "droppers: index 90 outside"),
+    ],
+)
+def test_a_bad_dropper_selection_names_the_field(catenary, droppers: list[object], field: str) -> None:
+    with pytest.raises(ValueError, match="^" + field):
+        simulate_line(catenary, droppers, clamps=EN50318_LINE)  # type: ignore[arg-type]

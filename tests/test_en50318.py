@@ -109,6 +109,12 @@ def test_evaluation_on_a_synthetic_record_gives_the_textbook_statistics() -> Non
     assert stats.min_n == pytest.approx(85.0, abs=0.05)
     assert stats.uplift_max_mm == pytest.approx(52.0)
     assert stats.contact_loss_pct == 0.0
+    # a pantograph the record does not have, or a section that is not (start, end), names the field
+    for bad in (-1, 1, True):  # -1 was the trailing pantograph's statistics, 1 an IndexError
+        with pytest.raises(ValueError, match=r"^pantograph: must be a pantograph index in 0\.\.0"):
+            evaluate(res, reference_section_m(), pantograph=bad)
+    with pytest.raises(ValueError, match=r"^section_m: must be \(start, end\)"):
+        evaluate(res, (60.0, 120.0, 180.0))  # type: ignore[arg-type]
 
 
 @pytest.mark.slow

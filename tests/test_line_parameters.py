@@ -78,6 +78,12 @@ def test_steady_arm(kwargs: dict[str, float], field: str) -> None:
     [
         ({"masses_kg": ()}, "masses_kg"),
         ({"masses_kg": (7.2, 0.0)}, r"masses_kg\[1\]"),
+        # not numbers: were taken as 1.0 and 7.2, or a TypeError
+        ({"masses_kg": (True, 15.0)}, r"masses_kg\[0\]: must be a finite number"),
+        ({"masses_kg": ("7.2", 15.0)}, r"masses_kg\[0\]: must be a finite number"),
+        ({"masses_kg": (None, 15.0)}, r"masses_kg\[0\]: must be a finite number"),
+        ({"masses_kg": 7.2}, "masses_kg: must be a tuple of numbers"),
+        ({"stiffnesses_n_m": (4200, True)}, r"stiffnesses_n_m\[1\]"),
         ({"stiffnesses_n_m": (4200.0,)}, "stiffnesses_n_m"),
         ({"stiffnesses_n_m": (0.0, 50.0)}, r"stiffnesses_n_m\[0\]"),
         ({"stiffnesses_n_m": (4200.0, -1.0)}, r"stiffnesses_n_m\[1\]"),
@@ -119,6 +125,14 @@ def test_pantograph(changes: dict[str, Any], field: str) -> None:
         ({"pantographs": (None,)}, "pantographs: must be a tuple of Pantograph"),
         ({"pantographs": EN50318_PANTOGRAPH}, "pantographs: must be a tuple of Pantograph"),
         ({"pantograph_offsets_m": 0.0}, "pantograph_offsets_m: must be a tuple"),
+        (
+            {"pantographs": (EN50318_PANTOGRAPH,) * 2, "pantograph_offsets_m": (0, True)},
+            r"pantograph_offsets_m\[1\]: must be a finite number",
+        ),
+        (
+            {"pantographs": (EN50318_PANTOGRAPH,) * 2, "pantograph_offsets_m": ("0", "200")},
+            r"pantograph_offsets_m\[0\]: must be a finite number",
+        ),
     ],
 )
 def test_train(kwargs: dict[str, Any], field: str) -> None:
