@@ -204,6 +204,13 @@ def clamp_compliance(line: Line, catenary: CatenaryResult, droppers: Sequence[in
     """
     idx = np.asarray(droppers, dtype=np.int64)
     table = line.modelled_spans()
+    inner_x = np.array([start + p for k, start, _ in table if 1 <= k <= line.n_spans for p in line.span_droppers(k)[0]])
+    require(
+        inner_x.size == catenary.dropper_x_m.size and bool(np.allclose(inner_x, catenary.dropper_x_m, atol=1e-6)),
+        "clamps",
+        f"the line's droppers ({inner_x.size}) are not those of the catenary run ({catenary.dropper_x_m.size}, at "
+        "the same positions): give the line the catenary was simulated on",
+    )
     first, last = table[0], table[-1]
     # the modelled spans and one more copy beyond each end (every dropper has two neighbours)
     if line.spans is None:  # the arithmetic of the uniform line: span starts k L

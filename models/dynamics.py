@@ -134,7 +134,12 @@ class SimulationSettings:
             value = getattr(self, name)
             if value is not None:
                 require(
-                    isinstance(value, int | float) and bool(np.isfinite(value)) and value >= MIN_WINDOW_EDGE_M,
+                    bool(
+                        isinstance(value, int | float | np.integer | np.floating)
+                        and not isinstance(value, bool)
+                        and np.isfinite(value)
+                        and value >= MIN_WINDOW_EDGE_M
+                    ),
                     name,
                     f"must be None or a length >= {MIN_WINDOW_EDGE_M:g} m, got {value!r}",
                 )

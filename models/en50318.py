@@ -133,6 +133,13 @@ class ContactForceFilter:
             "order",
             f"must be an integer in 1..{MAX_BUTTERWORTH_ORDER}, got {self.order!r}",
         )
+        if self.kind != "butterworth":  # a setting that would be ignored is an error, as over HTTP
+            require(self.order == 4, "order", f"is the Butterworth filter's; leave it at 4 with kind={self.kind!r}")
+            require(
+                self.phase == "zero",
+                "phase",
+                f"is the Butterworth filter's; leave it at 'zero' with kind={self.kind!r}",
+            )
 
     def apply(self, signal: FloatArray, dt_s: float) -> FloatArray:
         """The filtered signal (same length), sampled at ``dt_s``."""

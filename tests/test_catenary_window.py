@@ -108,7 +108,13 @@ def test_window_agrees_with_the_full_line_on_the_reference_line(window: tuple[fl
 
 
 @pytest.mark.parametrize("name", ["window_behind_m", "window_ahead_m"])
-@pytest.mark.parametrize("value", [0.0, 5.0, -100.0, float("inf"), float("nan")])
+def test_a_window_length_may_be_a_numpy_number(name: str) -> None:  # was refused as "got 700"
+    for value in (np.int64(700), np.float64(700.0)):
+        assert getattr(SimulationSettings(**{name: value}), name) == 700
+
+
+@pytest.mark.parametrize("name", ["window_behind_m", "window_ahead_m"])
+@pytest.mark.parametrize("value", [0.0, 5.0, -100.0, float("inf"), float("nan"), True])
 def test_bad_window_lengths_are_refused(name: str, value: float) -> None:
     with pytest.raises(ValueError, match=f"^{name}:"):
         SimulationSettings(**{name: value})

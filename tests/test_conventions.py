@@ -81,6 +81,8 @@ def test_no_filter_returns_the_signal_and_the_ideal_one_is_the_default() -> None
         ({"order": 0}, "order"),
         ({"order": 2.0}, "order"),
         ({"phase": "reverse"}, "phase"),
+        ({"order": 2}, "order"),  # the ideal filter's: it would be ignored (was accepted)
+        ({"kind": "none", "phase": "causal"}, "phase"),
     ],
 )
 def test_bad_filters_are_refused(kwargs: dict[str, object], field: str) -> None:

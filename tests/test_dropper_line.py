@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import replace
 from pathlib import Path
 
@@ -221,3 +222,14 @@ def test_line_mode_converges_with_the_step(catenary) -> None:
 def test_a_bad_dropper_selection_names_the_field(catenary, droppers: list[object], field: str) -> None:
     with pytest.raises(ValueError, match="^" + field):
         simulate_line(catenary, droppers, clamps=EN50318_LINE)  # type: ignore[arg-type]
+
+
+def test_clamps_from_another_line_than_the_catenary_runs_on_are_refused(catenary) -> None:
+    other = dataclasses.replace(EN50318_LINE, n_spans=3)  # 27 droppers against the run's 90
+    with pytest.raises(ValueError, match=r"^clamps: the line's droppers \(27\) are not those of the catenary run"):
+        simulate_line(catenary, [4], clamps=other)
+    moved = dataclasses.replace(
+        EN50318_LINE, dropper_positions_m=tuple(p + 0.5 for p in EN50318_LINE.dropper_positions_m)
+    )
+    with pytest.raises(ValueError, match=r"^clamps"):
+        simulate_line(catenary, [4], clamps=moved)
