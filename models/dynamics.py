@@ -76,7 +76,7 @@ def window_lengths_m(line: Line, speed_m_s: float) -> tuple[float, float]:
     c = fastest_wave_speed_m_s(line)
     require(
         0.0 < speed_m_s < c,
-        "speed",
+        "speed_m_s",
         f"the stepping window needs a train slower than the wires' waves ({c:.1f} m/s), got {speed_m_s:g} m/s",
     )
     build_up_s = WINDOW_BUILD_UP_SPANS * line.length_m / line.n_spans / speed_m_s

@@ -26,7 +26,7 @@ import numpy as np
 
 from .dynamics import CatenaryResult, SimulationSettings, simulate
 from .fe import FloatArray
-from .line import require
+from .line import require, require_finite
 from .pantograph import Train
 from .presets import EN50318_LINE, EN50318_PANTOGRAPH
 
@@ -282,6 +282,8 @@ def run_reference(
     speed_kmh: float, settings: SimulationSettings | None = None
 ) -> tuple[CatenaryResult, ContactStatistics]:
     """The EN 50318:2002 reference line and pantograph at ``speed_kmh``."""
+    require_finite(speed_kmh, "speed_kmh")
+    require(speed_kmh > 0, "speed_kmh", f"must be > 0 km/h, got {speed_kmh!r}")
     train = Train.single(speed_kmh / 3.6, EN50318_PANTOGRAPH)
     result = simulate(EN50318_LINE, train, settings)
     return result, evaluate(result, reference_section_m())

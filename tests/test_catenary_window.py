@@ -160,7 +160,7 @@ def test_the_documented_window_needs_a_train_slower_than_the_waves() -> None:
     """2 (c - v) T_b has no meaning at or above the wave speed: refused, naming the speed."""
     c = max(EN50318_LINE.contact.wave_speed_m_s, EN50318_LINE.messenger.wave_speed_m_s)
     assert dynamics.window_lengths_m(EN50318_LINE, 0.999 * c)[0] == dynamics.MIN_WINDOW_EDGE_M
-    with pytest.raises(ValueError, match=r"^speed: the stepping window needs a train slower"):
+    with pytest.raises(ValueError, match=r"^speed_m_s: the stepping window needs a train slower"):
         dynamics.window_lengths_m(EN50318_LINE, c)
 
 

@@ -115,6 +115,8 @@ def test_evaluation_on_a_synthetic_record_gives_the_textbook_statistics() -> Non
             evaluate(res, reference_section_m(), pantograph=bad)
     with pytest.raises(ValueError, match=r"^section_m: must be \(start, end\)"):
         evaluate(res, (60.0, 120.0, 180.0))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^speed_kmh: must be > 0 km/h, got -5"):  # was speed_m_s ... -1.39
+        run_reference(-5)
 
 
 @pytest.mark.slow
