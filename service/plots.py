@@ -144,13 +144,17 @@ def life(table: list[dict[str, Any]]) -> bytes:
     err_hi = np.minimum(hi[finite], cap) - years[finite]
     ax.errorbar(x[finite], years[finite], yerr=[err_lo, err_hi], fmt="o", ms=3.5, lw=0.8, capsize=1.5,
                 color="C0", label="expected life, 95 % interval of the mean")  # fmt: skip
+    open_above = finite & ~np.isfinite(hi)  # null upper end: the members cannot bound the life
+    if open_above.any():
+        ax.plot(x[open_above], np.full(open_above.sum(), cap), "^", ms=4, color="C0", mfc="none",
+                label="95 % interval open above (its upper end is null)")  # fmt: skip
     if (~finite).any():
         ax.plot(x[~finite], np.full((~finite).sum(), cap), "^", ms=5, color="0.5", label="no damage")
     edges = [r for r in table if r.get("edge")]
     for r in edges:
         ax.axvspan(r["position_m"] - 1.0, r["position_m"] + 1.0, color="0.88", zorder=0, lw=0)
     if edges:
-        ax.plot([], [], "s", color="0.88", ms=8, label="run-in / run-out span (the model's start or end)")
+        ax.plot([], [], "s", color="0.88", ms=8, label="dropper in a run-in / run-out span (not ranked)")
     ax.set_yscale("log")
     ax.set_xlabel("position along the line [m]")
     ax.set_ylabel("fatigue life [years]")

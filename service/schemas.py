@@ -1168,6 +1168,9 @@ class StudyResult(BaseModel):
     curve: dict[str, Any] | None = Field(None, description="The S-N curve: name, illustrative, amplitude_unit")
     warnings: list[str] = Field(default_factory=list, description="What to keep in mind reading these figures")
     executor: str | None = Field(None, description="Where the passages ran: 'local' (process pool) or 'dask'")
+    include_edges_in_critical: bool = Field(
+        False, description="Whether edge droppers are ranked (critical_dropper, and the plot's shortest life)"
+    )
 
 
 class StudyStatus(JobStatusBase):
@@ -1335,7 +1338,8 @@ class SimulationSummary(BaseModel):
     warnings: list[str] = Field(description="What to keep in mind reading these figures")
     conventions: dict[str, Any] | None = Field(
         None,
-        description="The conventions of the run: contact_force_filter (kind, cutoff_hz, order, phase), "
+        description="The conventions of the run: contact_force_filter (kind, cutoff_hz, order, phase; null where "
+        "the kind does not use it), "
         "pantograph_start, run_from_m and run_to_m (where the leading pantograph starts and every one leaves "
         "the wire [m]), stepping_window_m ([behind, ahead] of the stepped wire [m], or null: the whole line)",
     )

@@ -120,7 +120,12 @@ def conventions_of(sim: Simulation, result: SimulationResult) -> dict[str, Any]:
     f = result.force_filter
     run_from, run_to = sim.settings.run_window_m(sim.line)
     return {
-        "contact_force_filter": {"kind": f.kind, "cutoff_hz": f.cutoff_hz, "order": f.order, "phase": f.phase},
+        "contact_force_filter": {  # what the kind uses; null where it would be ignored
+            "kind": f.kind,
+            "cutoff_hz": None if f.kind == "none" else f.cutoff_hz,
+            "order": f.order if f.kind == "butterworth" else None,
+            "phase": f.phase if f.kind == "butterworth" else None,
+        },
         "pantograph_start": sim.settings.pantograph_start,
         "run_from_m": run_from,
         "run_to_m": run_to,

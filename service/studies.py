@@ -260,11 +260,16 @@ def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
             }
         )
     if edge_cases:
+        which = (
+            "every dropper assessed lies in a run-in or run-out span"
+            if not np.any(outcome.results[0].eligible)
+            else f"no dropper outside the run-in and run-out spans does damage in {len(edge_cases)} of "
+            f"{len(cases)} case(s) ({', '.join(edge_cases[:3])}{', ...' if len(edge_cases) > 3 else ''})"
+        )
         warnings.append(
-            f"no dropper outside the run-in and run-out spans does damage in {len(edge_cases)} of {len(cases)} "
-            f"case(s) ({', '.join(edge_cases[:3])}{', ...' if len(edge_cases) > 3 else ''}): their critical_dropper "
-            "is the most damaged of the edge droppers, which see the model's start or end rather than the line "
-            "(model at least 11 spans before and 3 after the droppers to be assessed: docs/lives.md)"
+            f"{which}: the critical_dropper is then the most damaged of the edge droppers, which see the model's "
+            "start or end rather than the line (model at least 11 spans before and 3 after the droppers to be "
+            "assessed: docs/lives.md)"
         )
     elif any(outcome.results[0].edge) and not first.include_edges_in_critical:
         warnings.append(
@@ -293,6 +298,7 @@ def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
         "damage_per_year": [[float(v) for v in r.lives.damage_per_year] for r in outcome.results],
         "damage_per_year_se": [[float(v) for v in r.lives.damage_per_year_se] for r in outcome.results],
         "curve": {"name": curve.name, "illustrative": curve.illustrative, "amplitude_unit": curve.amplitude_unit},
+        "include_edges_in_critical": first.include_edges_in_critical,
         "warnings": warnings,
     }
 
@@ -306,7 +312,8 @@ def study_plot(summary: dict[str, Any]) -> bytes:
     ax = fig.subplots()
     cases = summary["cases"]
     life = np.array([[np.nan if v is None else v for v in row] for row in summary["life_years"]], dtype=float)
-    inside = np.array([e is None for e in summary["edge"]])  # run-in and run-out droppers left out
+    ranked = bool(summary.get("include_edges_in_critical", False))
+    inside = np.array([ranked or e is None for e in summary["edge"]])  # as the cases rank them
     life = life[:, inside] if inside.any() else life
     variants = sorted({c["variant"] for c in cases}, key=[c["variant"] for c in cases].index)
     for variant in variants:

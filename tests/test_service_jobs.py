@@ -147,3 +147,13 @@ def test_a_database_from_before_owners_is_upgraded(tmp_path: Path) -> None:
     assert job is not None and job.owner is None and job.status == "queued"
     new, _ = store.submit("a2", "assessment", "{}", "h2", owner="alice")
     assert new.owner == "alice"
+
+
+def test_a_dropper_plot_without_a_critical_dropper_says_to_name_one(client: TestClient) -> None:
+    store: JobStore = client.app.state.store  # type: ignore[attr-defined]
+    job = submit(client, 250)
+    finish(store, job)  # no critical dropper (an empty table)
+    r = client.get(f"/v1/assessments/{job}/plots/dropper-force.png")
+    assert r.status_code == 404
+    msg = r.json()["detail"][0]["msg"]
+    assert "no critical dropper to plot by default" in msg and "?dropper=" in msg and "None" not in msg

@@ -63,7 +63,7 @@ def test_the_defaults_are_the_models_defaults() -> None:
     assert sim.settings == defaults  # entering at the first support, leaving at the last
 
 
-DEFAULT_FILTER = {"kind": "ideal", "cutoff_hz": 20.0, "order": 4, "phase": "zero"}
+DEFAULT_FILTER = {"kind": "ideal", "cutoff_hz": 20.0, "order": None, "phase": None}  # order, phase: Butterworth's
 CASES = [
     (
         {"contact_force_filter": {"kind": "butterworth", "order": 2, "cutoff_hz": 15.0, "phase": "causal"}},
@@ -105,11 +105,12 @@ def test_each_option_gives_what_the_python_api_gives(
     changed = [k for k in ("mean_n", "std_n", "max_n", "min_n") if summary["statistics"][1][k] != default[1][k]]
     assert changed, "the option must change the trailing pantograph's statistics"
     f = direct.force_filter
+    butter = f.kind == "butterworth"
     assert summary["conventions"]["contact_force_filter"] == {
         "kind": f.kind,
-        "cutoff_hz": f.cutoff_hz,
-        "order": f.order,
-        "phase": f.phase,
+        "cutoff_hz": None if f.kind == "none" else f.cutoff_hz,
+        "order": f.order if butter else None,  # the ideal filter has none: it was echoed as 4
+        "phase": f.phase if butter else None,
     }
     assert summary["conventions"]["pantograph_start"] == chosen.pantograph_start
     assert summary["conventions"]["run_from_m"] == chosen.run_window_m(sim.line)[0]

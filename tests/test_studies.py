@@ -134,5 +134,6 @@ def test_a_study_over_http_on_the_local_pool_and_on_dask(tmp_path: Path) -> None
     assert cases[1]["min_life_years"] < cases[0]["min_life_years"]
     # a 3-span line: every dropper is in an edge span, and the result says so (it was silent)
     warnings = results["local"]["warnings"]
-    assert any("2 of 2 case(s)" in w and "most damaged of the edge droppers" in w for w in warnings)
+    assert any(w.startswith("every dropper assessed lies in a run-in or run-out span") for w in warnings)
+    assert any("most damaged of the edge droppers" in w for w in warnings)
     assert any("illustrative" in w for w in warnings) and results["local"]["curve"]["illustrative"] is True

@@ -385,6 +385,12 @@ def get_plot(
     if dropper is None and job.summary and job.summary.get("critical_droppers"):
         dropper = job.summary["critical_droppers"][0]["id"]
     ids = [row["id"] for row in table]
+    if name.startswith("dropper") and dropper is None:
+        raise HTTPException(
+            404,
+            detail=f"assessment {job_id} has no critical dropper to plot by default (none of its ranked droppers "
+            "does damage, or all lie in run-in/out spans): give ?dropper=<id>",
+        )
     if name.startswith("dropper") and dropper not in ids:
         raise HTTPException(404, detail=f"no dropper {dropper!r} in assessment {job_id}")
     headers = jobs.cache_headers(job, f"{name}:{dropper}")
