@@ -45,7 +45,6 @@ __all__ = [
     "mean_and_se",
     "mean_se_dof",
     "remaining_life",
-    "se_degrees_of_freedom",
     "top_share",
 ]
 
@@ -94,13 +93,6 @@ def _life(damage_per_year: FloatArray, gamma: float) -> FloatArray:
 def _regresses(members: int, p: int) -> bool:
     """Whether :func:`mean_and_se` regresses on the p controls (it needs p + 3 members or more)."""
     return p > 0 and members >= p + 3
-
-
-def se_degrees_of_freedom(members: int, p: int) -> int:
-    """Degrees of freedom of :func:`mean_and_se`'s standard error where it regresses: K - 1 - p
-    with p controls (p + 3 members or more), K - 1 without (the residual degrees of freedom of its
-    s^2); :func:`mean_se_dof` gives them dropper by dropper, with its fall-backs."""
-    return members - 1 - p if _regresses(members, p) else members - 1
 
 
 def combined_degrees_of_freedom(weighted_se: FloatArray, dof: ArrayLike) -> FloatArray:

@@ -219,11 +219,7 @@ def evaluate(
         "pantograph",
         f"must be a pantograph index in 0..{n_p - 1} (0: the leading one), got {pantograph!r}",
     )
-    require(
-        isinstance(section_m, tuple | list) and len(section_m) == 2,
-        "section_m",
-        f"must be (start, end) [m], got {section_m!r}",
-    )
+    require(np.shape(section_m) == (2,), "section_m", f"must be (start, end) [m], got {section_m!r}")
     start, end = section_m
     require(end > start, "section_m", f"end must exceed start, got {section_m}")
     force = result.contact_force_n[pantograph]

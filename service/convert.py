@@ -449,29 +449,11 @@ def assessment_from_request(req: AssessmentRequest) -> Assessment:
                     f"spans {room:g} m (raise line.anchor_spans)",
                 )
     analysis = opts.analysis_spans
-    if analysis is not None and not 1 <= analysis[0] <= analysis[1] <= line.n_spans:
-        raise SpecError(("options", "analysis_spans"), f"must satisfy 1 <= first <= last <= {line.n_spans}")
     ids: tuple[str, ...] | None = None
     spans: tuple[int, int] | None = None
-    if not isinstance(opts.droppers, str):
-        if opts.droppers.spans is not None:
-            spans = opts.droppers.spans
-            if not 1 <= spans[0] <= spans[1] <= line.n_spans:
-                raise SpecError(
-                    ("options", "droppers", "spans"),
-                    f"must satisfy 1 <= first <= last <= {line.n_spans}",
-                )
-        if opts.droppers.ids is not None:
-            known = set(line_dropper_ids(line))
-            for i, d in enumerate(opts.droppers.ids):
-                if d not in known:
-                    raise SpecError(
-                        ("options", "droppers", "ids", i),
-                        f"unknown dropper id {d!r} (ids are 'span-k', e.g. '5-3')",
-                    )
-            ids = tuple(opts.droppers.ids)
-        if select_droppers(line, ids, spans).size == 0:
-            raise SpecError(("options", "droppers"), "selects no dropper: none of the ids lies in the spans")
+    if not isinstance(opts.droppers, str):  # checked by the Assessment (its spans, ids, selection)
+        spans = opts.droppers.spans
+        ids = None if opts.droppers.ids is None else tuple(opts.droppers.ids)
     ens = opts.ensemble
     with at(("options", "ensemble"), lambda loc: ("ambient_sideways_mm",) if loc == ("ambient_sideways_m",) else loc):
         ensemble = Ensemble(members=ens.members, seed=ens.seed, ambient_sideways_m=ens.ambient_sideways_mm * 1e-3)
@@ -522,8 +504,12 @@ def assessment_from_request(req: AssessmentRequest) -> Assessment:
 
 def _assessment_loc(loc: Loc) -> Loc:
     """Assessment fields -> request paths."""
-    if loc and loc[0] in ("run_in_spans", "run_out_spans", "stepping_window"):
+    if loc and loc[0] in ("run_in_spans", "run_out_spans", "stepping_window", "analysis_spans", "dropper_segments"):
         return ("options", *loc)
+    if loc[:1] == ("dropper_spans",):
+        return ("options", "droppers", "spans", *loc[1:])
+    if loc[:1] == ("dropper_ids",):  # an id by its index; bare: the selection as a whole
+        return ("options", "droppers", *(("ids", *loc[1:]) if len(loc) > 1 else ()))
     if loc and loc[0] == "days_per_year":
         return ("traffic", "days_per_year")
     if loc and loc[0] == "traffic":

@@ -58,10 +58,12 @@ def create_study(
             check_limits(a, settings, one_train=True)
             if name not in built:
                 check_statics(a.line, a.settings.element_length_m, case.line)
-                built.add(name)
         except SpecError as exc:
             raise SpecError((*prefix, *exc.loc), exc.msg, exc.kind) from exc
         runs += a.ensemble.members * len(a.traffic)
+        if name in built:  # the speeds of a line share its droppers
+            continue
+        built.add(name)
         all_ids = line_dropper_ids(a.line)
         ids = tuple(all_ids[i] for i in selected_droppers(a))
         if base_ids is None:
