@@ -25,6 +25,7 @@ from models.assessment import (
     STEADY_SPANS,
     Assessment,
     AssessmentResult,
+    analysis_section_m,
     assess,
     edge_spans,
 )
@@ -157,6 +158,12 @@ def outcome(r: AssessmentResult) -> Outcome:
             ],
         },
         "edges": {"run_in_spans": run_in, "run_out_spans": run_out},
+        "analysis_section_m": [float(x) for x in analysis_section_m(a)],
+        "histories_from": {
+            "train_type": a.traffic[0].name,
+            "member": 0,
+            "speed_kmh": round(3.6 * r.members[0][0].speed_m_s, 4),
+        },
         "warnings": _warnings(a, rows, contact),
         "curve": {
             "name": curve.name,

@@ -33,8 +33,11 @@ def _png(fig: Figure) -> bytes:
     return buf.getvalue()
 
 
-def contact_force(arr: dict[str, npt.NDArray[Any]], sections_m: Sequence[Sequence[float]] = ()) -> bytes:
-    """Every pantograph's contact force along the line; ``sections_m`` (analysis sections) shaded."""
+def contact_force(
+    arr: dict[str, npt.NDArray[Any]], sections_m: Sequence[Sequence[float]] = (), passage: str = ""
+) -> bytes:
+    """Every pantograph's contact force along the line; ``sections_m`` (analysis sections) shaded;
+    ``passage`` says which passage it is (an assessment's member), in the title."""
     fig, ax = _figure(3.6)
     for i, (start, end) in enumerate(sections_m):
         ax.axvspan(start, end, color="C1", alpha=0.08, lw=0, zorder=0, label="analysis section" if i == 0 else None)
@@ -42,12 +45,13 @@ def contact_force(arr: dict[str, npt.NDArray[Any]], sections_m: Sequence[Sequenc
         f = arr["contact_force_n"][p]
         x = arr["pantograph_position_m"][p]
         ok = ~np.isnan(f)
-        ax.plot(x[ok], f[ok], lw=0.7, label=f"pantograph {p + 1}")
+        # numbered as the JSON numbers them (0 = the leading one)
+        ax.plot(x[ok], f[ok], lw=0.7, label=f"pantograph {p}" + (" (leading)" if p == 0 else ""))
     for xs in arr["support_x_m"]:
         ax.axvline(xs, color="0.85", lw=0.6, zorder=0)
     ax.set_xlabel("position along the line [m]")
     ax.set_ylabel("contact force [N]")
-    ax.set_title("Contact force (unfiltered); grey lines: supports")
+    ax.set_title(f"Contact force (unfiltered){'; ' + passage if passage else ''}; grey lines: supports")
     ax.legend(loc="upper right", fontsize=8)
     return _png(fig)
 
@@ -164,9 +168,20 @@ def life(table: list[dict[str, Any]]) -> bytes:
     return _png(fig)
 
 
-def render(name: str, arr: dict[str, npt.NDArray[Any]], table: list[dict[str, Any]], j: int) -> bytes:
+def render(
+    name: str, arr: dict[str, npt.NDArray[Any]], table: list[dict[str, Any]], j: int, summary: dict[str, Any] | None
+) -> bytes:
+    """An assessment's plot ``name`` (dropper plots: row j of ``table``); ``summary`` the job's."""
     if name == "contact-force":
-        return contact_force(arr)
+        summary = summary or {}
+        section = summary.get("analysis_section_m")
+        source = summary.get("histories_from")
+        passage = (
+            f"one passage: {source['train_type']!r}, member {source['member']}, {source['speed_kmh']:.1f} km/h"
+            if source
+            else ""
+        )
+        return contact_force(arr, [section] if section else (), passage)
     if name == "dropper-force":
         return dropper_force(arr, table, j)
     if name == "dropper-sideways":

@@ -893,6 +893,16 @@ class AssessmentSummary(BaseModel):
         description="The ensemble of simulated passages: members, seed, the draws of each type"
     )
     edges: dict[str, int] = Field(description="Run-in and run-out spans used")
+    analysis_section_m: list[float] | None = Field(
+        None,
+        description="[start, end] of the analysis section along the line [m]: the steady spans over which the "
+        "contact-force statistics are evaluated (shaded in the contact-force plot)",
+    )
+    histories_from: dict[str, Any] | None = Field(
+        None,
+        description="The one passage whose histories the exports and plots show: the first train type's member 0 "
+        "(train_type, member, speed_kmh); lives and statistics are over every member",
+    )
     warnings: list[str] = Field(description="What to keep in mind reading these figures")
     curve: dict[str, Any] = Field(
         description="The S-N curve and conventions used (name, unit, Miner variant, mean stress)"

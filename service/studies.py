@@ -320,7 +320,13 @@ def study_plot(summary: dict[str, Any]) -> bytes:
         rows = [k for k, c in enumerate(cases) if c["variant"] == variant]
         speeds = [cases[k]["speed_kmh"] for k in rows]
         ax.semilogy(speeds, np.nanmin(life[rows], axis=1), "o-", label=f"{variant}: shortest expected life")
-        ax.fill_between(speeds, np.nanmin(life[rows], axis=1), np.nanpercentile(life[rows], 50, axis=1), alpha=0.15)
+        ax.fill_between(
+            speeds,
+            np.nanmin(life[rows], axis=1),
+            np.nanpercentile(life[rows], 50, axis=1),
+            alpha=0.15,
+            label=f"{variant}: shortest to median dropper life",
+        )
     ax.set_xlabel("train speed [km/h]")
     ax.set_ylabel("dropper fatigue life [years]")
     ax.set_title(f"Dropper life against speed ({summary['members']} passages per case; band: up to the median dropper)")

@@ -181,6 +181,14 @@ def test_reference_assessment_over_http(reference: dict[str, Any]) -> None:
     single = stats[("single unit", 0)]
     assert 110 <= single["mean_n"] <= 120 and 32 <= single["std_n"] <= 40  # the EN 50318 ranges at 300 km/h
     assert summary["ensemble"]["members"] == 4 and len(summary["ensemble"]["train_types"][1]["member_speeds_kmh"]) == 4
+    # the plots and exports show one passage: the first type's member 0, said so in the summary
+    first = summary["ensemble"]["train_types"][0]
+    assert summary["histories_from"] == {
+        "train_type": first["name"],
+        "member": 0,
+        "speed_kmh": first["member_speeds_kmh"][0],
+    }
+    assert all(s["section_m"] == summary["analysis_section_m"] for s in summary["contact_force"])
     assert any("illustrative" in w for w in summary["warnings"])
     assert any("mean over 4 simulated passages" in w for w in summary["warnings"])  # every dropper goes slack
     for name, resp in reference["plots"].items():

@@ -396,5 +396,5 @@ def get_plot(
     headers = jobs.cache_headers(job, f"{name}:{dropper}")
     if jobs.client_has(request, headers["ETag"]):
         return Response(status_code=304, headers=headers)
-    png = plots.render(name, load_arrays(folder), table, ids.index(dropper) if dropper in ids else 0)
+    png = plots.render(name, load_arrays(folder), table, ids.index(dropper) if dropper in ids else 0, job.summary)
     return Response(content=png, media_type="image/png", headers=headers)
