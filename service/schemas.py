@@ -1101,6 +1101,34 @@ class StudyTrainSpec(Strict):
     )
 
 
+class WirePatch(Strict):
+    """A variant's change to one wire of the study's line: only the fields given change, the rest
+    is the study line's wire (its preset's, or as the study gives it); a ``type`` brings its
+    catalogue m' and EI unless they are given too."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+    type: WireTypeName | None = Field(None, description="A catalogue wire type (GET /v1/presets/wires)")
+    tension_n: float | None = Field(None, gt=0, le=ml.MAX_TENSION_N, description="Wire tension [N]")
+    mass_per_length_kg_m: float | None = Field(
+        None, gt=0, le=ml.MAX_MASS_PER_LENGTH_KG_M, description="Mass per length [kg/m]"
+    )
+    bending_stiffness_nm2: float | None = Field(
+        None, ge=0, le=ml.MAX_BENDING_STIFFNESS_NM2, description="Bending stiffness EI [N m^2]"
+    )
+
+
+class LineVariantSpec(LineSpec):
+    """A study variant's line: the fields that differ from the study's line (preset ignored); a
+    wire gives only what changes (:class:`WirePatch`)."""
+
+    model_config = ConfigDict(json_schema_extra=None)
+
+    preset: Literal["en50318-2002"] | None = Field(None, description="Ignored: a variant starts from the study's line")
+    messenger: WirePatch | None = None  # type: ignore[assignment]
+    contact: WirePatch | None = None  # type: ignore[assignment]
+
+
 class StudyVariant(Strict):
     name: Label = Field(
         min_length=1,
@@ -1108,8 +1136,9 @@ class StudyVariant(Strict):
         description="Label of the variant in the results: distinct, and not 'base' (the study's own line)",
         json_schema_extra={"not": {"const": "base"}},
     )
-    line: LineSpec = Field(
-        description="Fields overriding the study's line (preset ignored), e.g. a CW tension; a variant's spans "
+    line: LineVariantSpec = Field(
+        description="Fields overriding the study's line (preset ignored), e.g. a CW tension alone "
+        "({'contact': {'tension_n': 25000}}: a wire's other fields stay the line's); a variant's spans "
         "replace the line's uniform layout fields and its uniform layout fields replace the line's spans"
     )
 
@@ -1121,7 +1150,7 @@ EXAMPLE_STUDY: dict[str, Any] = {
     "variants": [
         {
             "name": "CW 25 kN",
-            "line": {"contact": {"tension_n": 25000, "mass_per_length_kg_m": 1.35, "bending_stiffness_nm2": 195}},
+            "line": {"contact": {"tension_n": 25000}},
         }
     ],
     "traffic": {"trains_per_day": 120},

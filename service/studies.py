@@ -25,7 +25,7 @@ import numpy.typing as npt
 from models._process import stop_pool, wait_result
 from models.assessment import AssessmentResult, member_pool, run_member, summarise
 
-from .convert import assessment_from_request
+from .convert import LINE_PRESETS, assessment_from_request
 from .pipeline import wave_speed_warning
 from .schemas import UNIFORM_LAYOUT, AssessmentRequest, StudyRequest
 
@@ -47,6 +47,9 @@ def case_requests(req: StudyRequest) -> list[tuple[str, float, AssessmentRequest
             overrides = {
                 k: v for k, v in variant.line.model_dump(mode="json", exclude={"preset"}).items() if v is not None
             }
+            for wire in ("messenger", "contact"):
+                if wire in overrides:
+                    overrides[wire] = patched_wire(line, wire, overrides[wire])
             if "spans" in overrides:  # a variant's own layout replaces the base's, either way
                 line.update(dict.fromkeys(UNIFORM_LAYOUT))
             elif any(k in overrides for k in UNIFORM_LAYOUT):
@@ -56,6 +59,25 @@ def case_requests(req: StudyRequest) -> list[tuple[str, float, AssessmentRequest
             body = {**base, "line": line, "train": {**base["train"], "speed_kmh": speed}}
             cases.append((name, float(speed), AssessmentRequest.model_validate(body)))
     return cases
+
+
+def patched_wire(line: dict[str, Any], wire: str, patch: dict[str, Any]) -> dict[str, Any]:
+    """The study line's ``wire`` (as dumped: given, or its preset's) with a variant's
+    :class:`~service.schemas.WirePatch` applied: the fields given replace the line's, and a
+    ``type`` drops the line's m' and EI for the catalogue's unless the patch gives them."""
+    base = line.get(wire)
+    if base is None and line.get("preset") is not None:
+        w = getattr(LINE_PRESETS[line["preset"]], wire)
+        base = {
+            "tension_n": w.tension_n,
+            "mass_per_length_kg_m": w.mass_per_length_kg_m,
+            "bending_stiffness_nm2": w.bending_stiffness_nm2,
+        }
+    merged = {k: v for k, v in (base or {}).items() if v is not None}
+    given = {k: v for k, v in patch.items() if v is not None}
+    if "type" in given:
+        merged = {k: v for k, v in merged.items() if k not in ("mass_per_length_kg_m", "bending_stiffness_nm2")}
+    return {**merged, **given}
 
 
 # --- executors ---------------------------------------------------------------------------------

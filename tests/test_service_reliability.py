@@ -149,6 +149,17 @@ def test_a_study_variant_with_an_impossible_line_is_422_naming_the_variant(clien
     assert r.json()["detail"][0]["loc"] == ["body", "variants", 0, "line", "dropper_stiffness_n_m"]
 
 
+def test_a_study_variants_wire_patch_is_checked_field_by_field(client: TestClient) -> None:
+    body = {
+        "speeds_kmh": [250],
+        "variants": [{"name": "slack", "line": {"contact": {"tension_n": -1.0}}}],
+        "traffic": {"trains_per_day": 1},
+    }
+    r = client.post("/v1/studies", json=body)
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["body", "variants", 0, "line", "contact", "tension_n"]
+
+
 def test_a_line_without_a_static_state_is_422_not_500(client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
     """Whatever makes the static solution fail at submission is the line's fault, said as such."""
     import service.convert

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from models.presets import EN50318_LINE
 from service.app import create_app
 from service.schemas import StudyRequest
 from service.settings import Settings
@@ -44,6 +45,44 @@ def test_cases_cross_variants_and_speeds() -> None:
     assert len(cases) == 10 and cases[-1][0] == "CW 25 kN"
     assert cases[-1][2].line.contact is not None and cases[-1][2].line.contact.tension_n == 25e3
     assert cases[-1][2].line.n_spans == 3 and cases[0][2].train.speed_kmh == 200
+
+
+def test_a_variant_wire_gives_only_what_changes() -> None:
+    """A CW tension alone keeps the line's m' and EI (the preset's, or as the study gives them);
+    a catalogue type brings its own m' and EI unless they are given too."""
+    variants = [
+        {"name": "CW 25 kN", "line": {"contact": {"tension_n": 25e3}}},
+        {"name": "AC-120", "line": {"contact": {"type": "AC-120"}, "messenger": {"bending_stiffness_nm2": 50.0}}},
+    ]
+    req = StudyRequest.model_validate({**STUDY, "speeds_kmh": [250], "variants": variants})
+    base, tension, typed = (c[2].line for c in case_requests(req))
+    assert base.contact is None  # the preset's
+    assert tension.contact is not None and tension.contact.model_dump() == {
+        "type": None,
+        "tension_n": 25e3,
+        "mass_per_length_kg_m": EN50318_LINE.contact.mass_per_length_kg_m,
+        "bending_stiffness_nm2": EN50318_LINE.contact.bending_stiffness_nm2,
+    }
+    assert typed.contact is not None and typed.contact.model_dump() == {
+        "type": "AC-120",
+        "tension_n": EN50318_LINE.contact.tension_n,
+        "mass_per_length_kg_m": None,
+        "bending_stiffness_nm2": None,
+    }
+    assert typed.messenger is not None and typed.messenger.bending_stiffness_nm2 == 50.0
+    assert typed.messenger.tension_n == EN50318_LINE.messenger.tension_n
+    own = {"type": "AC-120", "tension_n": 22e3, "mass_per_length_kg_m": 1.1}
+    req = StudyRequest.model_validate(
+        {
+            **STUDY,
+            "line": {**STUDY["line"], "contact": own},
+            "speeds_kmh": [250],
+            "variants": [{"name": "25 kN", "line": {"contact": {"tension_n": 25e3}}}],
+        }
+    )
+    _, given = (c[2].line for c in case_requests(req))
+    assert given.contact is not None
+    assert given.contact.model_dump() == {**own, "tension_n": 25e3, "bending_stiffness_nm2": None}
 
 
 def test_a_variants_layout_replaces_the_lines_either_way() -> None:
