@@ -113,10 +113,14 @@ def _curve(value: SNCurve | str) -> SNCurve:
     raise ValueError(f"curve: expected an SNCurve or a preset name, got {value!r}")
 
 
+class _BeyondFloatRange(ValueError):
+    """A load or damage beyond the float range: the one error a load factor is blamed for alone."""
+
+
 def _overflow(field: str, what: str, curve: SNCurve, sf_load: float) -> ValueError:
     """The error for a load whose damage leaves the float range, in words a user can act on."""
     factor = f" times safety_factor_load {sf_load:g}" if sf_load != 1.0 else ""
-    return ValueError(
+    return _BeyondFloatRange(
         f"{field}: {what}{factor} overflows a float against the knee amplitude {curve.knee_amplitude:g} "
         f"{curve.amplitude_unit} of curve {curve.name!r}: check the units of the loads and of the curve"
     )
@@ -142,13 +146,15 @@ def _damage(cycles: Cycles, curve: SNCurve, ms: MeanStressCorrection, sf: float,
     if not np.isfinite(d).all():
         i = int(np.flatnonzero(~np.isfinite(d))[0])
         raise _overflow(field, f"the damage of a cycle of amplitude {sa[i] / sf:g} {curve.amplitude_unit}", curve, sf)
-    # a cycle the curve damages (above the knee, or below it with a finite slope) whose damage
-    # is below the smallest float: its life would overflow, as for the passage in _life
+    # cycles the curve damages (above the knee, or below it with a finite slope) whose damage is
+    # below the smallest float while no cycle's is above it: the passage's life would overflow, as
+    # in _life (one such cycle beside damaging ones adds nothing a float can hold: Miner's sum is
+    # additive, and the passage's damage and life are those of the others)
     damaging = (sa_eq > 0.0) & ((sa_eq >= curve.knee_amplitude) | math.isfinite(curve.slope_below_knee))
     lost = damaging & (d == 0.0)
-    if lost.any():
+    if lost.any() and not (d > 0.0).any():
         i = int(np.flatnonzero(lost)[0])
-        raise ValueError(
+        raise _BeyondFloatRange(
             f"{field}: the damage of a cycle of amplitude {sa[i] / sf:g} {curve.amplitude_unit} is below the "
             f"smallest float against the knee amplitude {curve.knee_amplitude:g} {curve.amplitude_unit} of curve "
             f"{curve.name!r}, so its life overflows a float: check the units of the loads and of the curve"
@@ -170,20 +176,23 @@ def damage_per_cycle(
     A cycle with count 0 does exactly no damage (its amplitude is not evaluated). A damage, or a
     factored load, beyond the float range raises ``ValueError`` naming ``field`` (the input the
     cycles come from), or ``safety_factor_load`` when the unfactored loads stay in range, instead
-    of returning ``inf`` or NaN.
+    of returning ``inf`` or NaN. Any other error the factored loads alone cause (a mean at or past
+    the ultimate) keeps its own field and says that the factor takes the loads there.
     """
     sf = check_at_least("safety_factor_load", safety_factor_load, 1.0)
     ms = _mean_stress(mean_stress)
     try:
         return _damage(cycles, curve, ms, sf, field)
-    except ValueError:
+    except ValueError as exc:
         if sf == 1.0:
             raise
         _damage(cycles, curve, ms, 1.0, field)  # raises if the loads themselves are out of range
-        raise ValueError(
-            f"safety_factor_load: {sf:g} times the loads takes the damage of a cycle beyond the range of a "
-            "float (the unfactored loads are within it): use a realistic factor"
-        ) from None
+        if isinstance(exc, _BeyondFloatRange):
+            raise ValueError(
+                f"safety_factor_load: {sf:g} times the loads takes the damage of a cycle beyond the range of a "
+                "float (the unfactored loads are within it): use a realistic factor"
+            ) from None
+        raise ValueError(f"{exc}, with the loads times safety_factor_load {sf:g} (unfactored they are not)") from None
 
 
 def miner_damage(
@@ -289,6 +298,8 @@ def _assess(
         used = cycles.counts > 0.0  # the damage above was finite on these, so is their amplitude
         sa_eq = ms.equivalent_amplitude(cycles.amplitudes[used] * sf_load, cycles.means[used] * sf_load)
         below = sa_eq < curve.knee_amplitude
+        if ms.method in ("swt", "walker"):  # those with a maximum <= 0 have a note of their own
+            below &= (cycles.means[used] + cycles.ranges[used] / 2.0) > 0.0
         if below.any():
             notes.append(
                 f"Miner original: {float(cycles.counts[used][below].sum()):g} cycle(s) below the knee amplitude "

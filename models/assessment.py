@@ -582,6 +582,7 @@ FATIGUE_FIELDS = {
     "walker_gamma": "fatigue.mean_stress.walker_gamma",
     "force_n": "fatigue.curve",  # a load whose damage leaves the float range: the curve's units
     "moment_nm": "fatigue.section",
+    "safety_factor_load": "fatigue.safety_factor_load",
 }
 """Where an error of :func:`fatigue.assess_history` on a dropper's loads points in an assessment."""
 

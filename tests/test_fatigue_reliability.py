@@ -10,6 +10,7 @@ import pytest
 import rainflow
 
 from fatigue import (
+    MeanStressCorrection,
     RainflowCounter,
     Section,
     SNCurve,
@@ -201,6 +202,24 @@ def test_a_life_beyond_the_float_range_is_an_error_not_a_null() -> None:
     assert assess_cycles([1e-33], None, [1.0], curve=original).infinite_life
 
 
+def test_a_negligible_cycle_beside_damaging_ones_adds_nothing_and_is_no_error() -> None:
+    """Miner's sum is additive: a cycle whose 1 / N underflows beside cycles that do damage leaves
+    the passage's damage and life those of the others (only a passage whose every damaging cycle
+    underflows has a life beyond the float range: the test above)."""
+    alone = assess_cycles([200.0], None, [1.0], curve="illustrative-dropper-load-k5")
+    with_tiny = assess_cycles([200.0, 1e-40], None, [1.0, 1.0], curve="illustrative-dropper-load-k5")
+    assert with_tiny.damage_per_passage == alone.damage_per_passage == pytest.approx(5e-7, rel=1e-12)
+    swt = assess_history([0.0, 200.0, 0.0, 1e-40, 0.0], curve="illustrative-dropper-load-k5", mean_stress="swt")
+    assert swt.damage_per_passage == assess_history([0.0, 200.0, 0.0], curve=LOAD, mean_stress="swt").damage_per_passage
+
+
+def test_a_cycle_with_a_maximum_below_zero_is_noted_once() -> None:
+    original = SNCurve("o", 100.0, 2e6, 5.0, miner="original", amplitude_unit="N")
+    res = assess_cycles([10.0, 300.0], [-50.0, 200.0], [1.0, 1.0], curve=original, mean_stress="swt")
+    assert not any("below the knee" in n for n in res.notes)  # the first cycle's maximum is -45: its own note
+    assert any("1 cycle(s) with a maximum <= 0" in n for n in res.notes)
+
+
 # --- item 12: errors name the argument that is wrong ------------------------------------------------
 
 
@@ -209,6 +228,14 @@ def test_an_overflow_caused_by_the_load_factor_names_the_load_factor() -> None:
         assess_history([0.0, 100.0, 0.0], curve=LOAD, safety_factor_load=1e300)
     with pytest.raises(ValueError, match=r"^safety_factor_load: "):
         assess_cycles([200.0], None, [1.0], curve=LOAD, safety_factor_load=1e300)
+
+
+def test_a_mean_the_load_factor_takes_past_the_ultimate_is_said_so() -> None:
+    """Not an overflow: the factored mean (540) reaches the ultimate (500), Goodman's limit."""
+    goodman = MeanStressCorrection("goodman", ultimate=500.0)
+    assess_cycles([100.0], [450.0], [1.0], curve=LOAD, mean_stress=goodman)  # unfactored: fine
+    with pytest.raises(ValueError, match=r"^ultimate: a cycle has mean 540 >= ultimate 500 .*safety_factor_load 1\.2"):
+        assess_cycles([100.0], [450.0], [1.0], curve=LOAD, mean_stress=goodman, safety_factor_load=1.2)
 
 
 # --- item 13: an input that would be ignored is an error -----------------------------------------
