@@ -19,6 +19,7 @@ from . import __version__, openapi
 from .convert import SpecError
 from .metrics import Metrics
 from .middleware import (
+    ErrorResponse,
     RequestContext,
     body_too_large_message,
     error_body,
@@ -136,11 +137,11 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
 
     @app.exception_handler(SpecError)
     async def spec_error(_: Request, exc: SpecError) -> JSONResponse:
-        return JSONResponse(status_code=422, content={"detail": [exc.detail()]})
+        return ErrorResponse(status_code=422, content={"detail": [exc.detail()]})
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
-        return JSONResponse(status_code=422, content={"detail": validation_details(exc.errors())})
+        return ErrorResponse(status_code=422, content={"detail": validation_details(exc.errors())})
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
@@ -150,7 +151,7 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
         else:
             msg = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
         kind = ERROR_TYPES.get(exc.status_code, "http_error")
-        return JSONResponse(
+        return ErrorResponse(
             status_code=exc.status_code,
             content=error_body(["body"] if exc.status_code == 413 else list(getattr(exc, "loc", ())), msg, kind),
             headers=getattr(exc, "headers", None),

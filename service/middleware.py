@@ -50,6 +50,14 @@ def error_body(loc: list[str | int], msg: str, kind: str) -> dict[str, Any]:
     return {"detail": [{"loc": loc, "msg": msg, "type": kind}]}
 
 
+class ErrorResponse(JSONResponse):
+    """An error's JSON in ASCII: what it echoes of the request (a key, a value) may hold a lone
+    UTF-16 surrogate, which UTF-8 cannot encode; escaped, it is still the JSON the client sent."""
+
+    def render(self, content: Any) -> bytes:
+        return json.dumps(content, ensure_ascii=True, allow_nan=False, separators=(",", ":")).encode("ascii")
+
+
 BRANCH_LABEL = re.compile(
     r"literal\[.*\]"  # literal['rigid']
     r"|[a-z]+(?:-[a-z]+)+(?:\[.*\])?"  # constrained-float, function-after[...], json-or-python[...]
@@ -158,14 +166,33 @@ class RequestContext:
             return message
 
         length = Request(scope).headers.get("content-length")
+        head = scope["method"] == "HEAD"
+        inner_scope = {**scope, "method": "GET"} if head else scope  # HEAD: the GET, without its body
+
+        async def send_head(message: Message) -> None:
+            """The GET's status and headers (its Content-Length included, RFC 9110 9.3.2), no body."""
+            if message["type"] == "http.response.body":
+                if message.get("more_body", False):
+                    return
+                message = {"type": "http.response.body", "body": b"", "more_body": False}
+            await send_with_id(message)
+
         try:
-            if length is not None and (not length.isdigit() or int(length) > limit):
-                response = JSONResponse(
+            if length is not None and not length.isdigit():
+                response: Response = ErrorResponse(
+                    status_code=400,
+                    content=error_body(
+                        ["header", "content-length"], f"must be a number of bytes, got {length!r}", "invalid_header"
+                    ),
+                )
+                await response(scope, receive, send_head if head else send_with_id)
+            elif length is not None and int(length) > limit:
+                response = ErrorResponse(
                     status_code=413, content=error_body(["body"], body_too_large_message(limit), "limit_exceeded")
                 )
-                await response(scope, receive, send_with_id)
+                await response(scope, receive, send_head if head else send_with_id)
             else:
-                await self.app(scope, receive_within_limit, send_with_id)
+                await self.app(inner_scope, receive_within_limit, send_head if head else send_with_id)
         finally:
             seconds = time.perf_counter() - t0
             route = getattr(scope.get("route"), "path", None) or "unmatched"
@@ -198,7 +225,7 @@ async def internal_error(request: Request, exc: Exception) -> JSONResponse:
             traceback=traceback.format_exception(exc, limit=8),
         )
     )
-    return JSONResponse(
+    return ErrorResponse(
         status_code=500,
         content=error_body(
             [], f"internal error; the server log has it under request id {request_id}", "internal_error"
@@ -245,7 +272,7 @@ class JsonRoute(APIRoute):
             if body:
                 content_type = request.headers.get("content-type", "")
                 if not _is_json(content_type):
-                    return JSONResponse(
+                    return ErrorResponse(
                         status_code=415,
                         content=error_body(
                             ["header", "content-type"],
@@ -255,6 +282,19 @@ class JsonRoute(APIRoute):
                     )
                 try:
                     request._json = json.loads(body, object_pairs_hook=_no_duplicate_keys)
+                    json.dumps(request._json, ensure_ascii=False).encode("utf-8")  # no lone surrogate in it
+                except UnicodeEncodeError as exc:
+                    lone = f"\\u{ord(exc.object[exc.start]):04x}"
+                    raise RequestValidationError(
+                        [
+                            {
+                                "loc": ("body",),
+                                "msg": f"the JSON body holds a lone UTF-16 surrogate ({lone}), which is no "
+                                "character: escapes of characters beyond U+FFFF come in pairs",
+                                "type": "json_invalid",
+                            }
+                        ]
+                    ) from None
                 except DuplicateKey as exc:
                     raise RequestValidationError(
                         [

@@ -3,7 +3,8 @@
 Every call opens its own connection, so the store is safe to use from the server's threads and
 from the worker processes at once. A job's ``attempt`` counter makes writes from a worker that
 has been superseded (after a restart, a crash or a cancellation) harmless: they only land while
-the job is running under that attempt.
+the job is running under that attempt. A purged job leaves its last attempt behind, so the same
+request submitted again counts on from it and a worker of the purged run can never write it.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ CREATE TABLE IF NOT EXISTS jobs (
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status, created_at);
 CREATE INDEX IF NOT EXISTS jobs_kind ON jobs (kind, created_at, id);
+CREATE TABLE IF NOT EXISTS purged_attempts (id TEXT PRIMARY KEY, attempt INTEGER NOT NULL);
 """
 
 ACTIVE = ("queued", "running")
@@ -148,9 +150,10 @@ class JobStore:
                     raise QueueFull(int(queued))
             if row is None:
                 con.execute(
-                    "INSERT INTO jobs (id, kind, request_hash, request_json, status, created_at, owner) "
-                    "VALUES (?, ?, ?, ?, 'queued', ?, ?)",
-                    (job_id, kind, request_hash, request_json, now, owner),
+                    "INSERT INTO jobs (id, kind, request_hash, request_json, status, created_at, owner, attempt) "
+                    "VALUES (?, ?, ?, ?, 'queued', ?, ?, "
+                    "COALESCE((SELECT attempt FROM purged_attempts WHERE id = ?), 0))",
+                    (job_id, kind, request_hash, request_json, now, owner, job_id),
                 )
                 created = True
             elif row["status"] in ("failed", "cancelled"):
@@ -315,12 +318,19 @@ class JobStore:
 
     def purge(self, job_id: str) -> bool:
         """Delete a finished (succeeded, failed or cancelled) job and its result files; False if
-        it is queued, running or unknown."""
+        it is queued, running or unknown. Its last attempt number is kept (see the module)."""
         with self._connect() as con:
+            con.execute("BEGIN IMMEDIATE")
+            con.execute(
+                "INSERT OR REPLACE INTO purged_attempts (id, attempt) SELECT id, attempt FROM jobs "
+                "WHERE id = ? AND status IN ('succeeded', 'failed', 'cancelled')",
+                (job_id,),
+            )
             cur = con.execute(
                 "DELETE FROM jobs WHERE id = ? AND status IN ('succeeded', 'failed', 'cancelled')", (job_id,)
             )
             gone = cur.rowcount == 1
+            con.execute("COMMIT")
         if gone:
             shutil.rmtree(self.result_dir(job_id), ignore_errors=True)
         return gone

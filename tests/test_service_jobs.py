@@ -157,3 +157,98 @@ def test_a_dropper_plot_without_a_critical_dropper_says_to_name_one(client: Test
     assert r.status_code == 404
     msg = r.json()["detail"][0]["msg"]
     assert "no critical dropper to plot by default" in msg and "?dropper=" in msg and "None" not in msg
+
+
+# --- what a stale worker, a cache or a probe can get wrong -----------------------------------------
+
+
+def test_a_worker_of_a_purged_run_cannot_write_the_same_request_submitted_again(client: TestClient) -> None:
+    """Cancel a running job, purge it, submit the same request: the new run's attempt counts on
+    from the purged one's, so the cancelled worker's progress and finish are refused."""
+    store: JobStore = client.app.state.store  # type: ignore[attr-defined]
+    job = submit(client, 250)
+    stale = store.claim(job)
+    assert stale == 1
+    assert client.delete(f"/v1/assessments/{job}").json()["status"] == "cancelled"
+    assert client.delete(f"/v1/assessments/{job}?purge=true").status_code == 204
+    assert submit(client, 250) == job
+    fresh = store.claim(job)
+    assert fresh == 2
+    assert not store.progress(job, stale, "members", 0.5, {})
+    assert not store.finish(job, stale, "succeeded", summary={"stale": True})
+    assert store.finish(job, fresh, "succeeded", summary=None)
+
+
+def test_a_cancelled_jobs_status_is_revalidated_not_kept_a_day(client: TestClient) -> None:
+    store: JobStore = client.app.state.store  # type: ignore[attr-defined]
+    job = submit(client, 250)
+    client.delete(f"/v1/assessments/{job}")
+    r = client.get(f"/v1/assessments/{job}")
+    assert r.json()["status"] == "cancelled" and r.headers["cache-control"] == "no-cache"
+    tag = r.headers["etag"]
+    submit(client, 250)  # queued again under the same id: the client's copy is stale
+    again = client.get(f"/v1/assessments/{job}", headers={"If-None-Match": tag})
+    assert again.status_code == 200 and again.json()["status"] == "queued"
+    finish(store, job)
+    assert "max-age" in client.get(f"/v1/assessments/{job}").headers["cache-control"]
+
+
+def test_a_dropper_that_is_not_there_is_404_even_with_the_jobs_etag(client: TestClient) -> None:
+    store: JobStore = client.app.state.store  # type: ignore[attr-defined]
+    job = submit(client, 250)
+    finish(store, job)
+    tag = client.get(f"/v1/assessments/{job}").headers["etag"]
+    for given in (tag, "*"):
+        r = client.get(f"/v1/assessments/{job}/droppers/zz", headers={"If-None-Match": given})
+        assert r.status_code == 404 and r.json()["detail"][0]["loc"] == ["path", "dropper_id"]
+    r = client.get("/v1/assessments/nope")
+    assert r.status_code == 404 and r.json()["detail"][0]["loc"] == ["path", "job_id"]
+    r = client.get(f"/v1/assessments/{job}/plots/life.png", params={"dropper": "zz"})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "dropper"]
+
+
+@pytest.mark.parametrize(
+    "raw",
+    [b"[" * 20000, b'[1, "\\ud800"]'],
+    ids=["nested too deep", "lone surrogate"],
+)
+def test_a_cursor_that_is_no_cursor_is_400_at_the_cursor(client: TestClient, raw: bytes) -> None:
+    cursor = base64.urlsafe_b64encode(raw).decode().rstrip("=")
+    for kind in ("assessments", "studies", "simulations"):
+        r = client.get(f"/v1/{kind}", params={"cursor": cursor})
+        assert r.status_code == 400 and r.json()["detail"][0]["loc"] == ["query", "cursor"], kind
+
+
+def test_a_lone_surrogate_in_a_body_is_422_not_500(client: TestClient) -> None:
+    for path, body in (
+        ("/v1/fatigue", b'{"force_n": [1, 2], "\\ud800": 1}'),
+        ("/v1/fatigue", b'{"force_n": [1, 2], "\\ud800": 1, "\\ud800": 2}'),
+        (
+            "/v1/assessments",
+            b'{"traffic": {"trains_per_day": 1}, "in_service": {"consumed_damage": {"\\ud800": 0.1}}}',
+        ),
+    ):
+        r = client.post(path, content=body, headers={"content-type": "application/json"})
+        assert r.status_code == 422, (path, r.text)
+        assert r.json()["detail"][0]["loc"][0] == "body"
+
+
+def test_head_answers_every_get_with_its_headers_and_no_body(client: TestClient) -> None:
+    store: JobStore = client.app.state.store  # type: ignore[attr-defined]
+    job = submit(client, 250)
+    finish(store, job)
+    for path in ("/health", f"/v1/assessments/{job}", f"/v1/assessments/{job}/droppers.csv"):
+        got, head = client.get(path), client.head(path)
+        assert head.status_code == got.status_code == 200, path
+        assert head.content == b"" and head.headers["content-length"] == str(len(got.content)), path
+        assert head.headers.get("etag") == got.headers.get("etag"), path
+    for path in ("/ready", "/metrics"):  # bodies that change from one request to the next
+        got, head = client.get(path), client.head(path)
+        assert head.status_code == got.status_code and head.content == b"", path
+    assert client.head("/v1/assessments/nope").status_code == 404
+    assert client.post("/health").status_code == 405
+
+
+def test_a_content_length_that_is_no_number_is_400(client: TestClient) -> None:
+    r = client.post("/v1/fatigue", content=b"{}", headers={"content-type": "application/json", "content-length": "abc"})
+    assert r.status_code == 400 and r.json()["detail"][0]["loc"] == ["header", "content-length"]

@@ -260,7 +260,7 @@ def export_arrays(job_id: str, store: StoreDep, request: Request) -> Response:
 def _dropper_index(store: JobStore, job_id: str, dropper_id: str) -> int:
     ids = [row["id"] for row in load_table(store.result_dir(job_id))]
     if dropper_id not in ids:
-        raise HTTPException(404, detail=f"no dropper {dropper_id!r} in assessment {job_id}")
+        raise jobs.Located(404, ("path", "dropper_id"), f"no dropper {dropper_id!r} in assessment {job_id}")
     return ids.index(dropper_id)
 
 
@@ -313,13 +313,13 @@ def get_dropper(
     max_points: Annotated[int, Query(ge=10, le=200_000, description="Decimate histories to this many points")] = 20_000,
 ) -> Any:
     job = _done(store, job_id)
-    if (not_modified := jobs.cached(request, response, job)) is not None:
-        return not_modified
     folder = store.result_dir(job_id)
     table = load_table(folder)
     ids = [row["id"] for row in table]
-    if dropper_id not in ids:
-        raise HTTPException(404, detail=f"no dropper {dropper_id!r} in assessment {job_id}")
+    if dropper_id not in ids:  # before the 304: a dropper that is not there is never "not modified"
+        raise jobs.Located(404, ("path", "dropper_id"), f"no dropper {dropper_id!r} in assessment {job_id}")
+    if (not_modified := jobs.cached(request, response, job)) is not None:
+        return not_modified
     j = ids.index(dropper_id)
     arr = load_arrays(folder)
     n_valid = int(arr["mb_samples"][j])
@@ -380,6 +380,8 @@ def get_plot(
     ] = None,
 ) -> Response:
     job = _done(store, job_id)
+    if dropper is not None and not name.startswith("dropper"):
+        raise jobs.Located(422, ("query", "dropper"), f"the {name} plot is not of one dropper: leave dropper out")
     folder = store.result_dir(job_id)
     table = load_table(folder)
     if dropper is None and job.summary and job.summary.get("critical_droppers"):
@@ -392,7 +394,7 @@ def get_plot(
             "does damage, or all lie in run-in/out spans): give ?dropper=<id>",
         )
     if name.startswith("dropper") and dropper not in ids:
-        raise HTTPException(404, detail=f"no dropper {dropper!r} in assessment {job_id}")
+        raise jobs.Located(404, ("query", "dropper"), f"no dropper {dropper!r} in assessment {job_id}")
     headers = jobs.cache_headers(job, f"{name}:{dropper}")
     if jobs.client_has(request, headers["ETag"]):
         return Response(status_code=304, headers=headers)

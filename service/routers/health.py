@@ -14,12 +14,6 @@ from ..deps import RunnerDep, SettingsDep, StoreDep
 router = APIRouter(tags=["health"])
 
 
-@router.head("/health", include_in_schema=False)
-def health_head() -> Response:
-    """HEAD /health: the liveness probe's answer without a body (for probes that send HEAD)."""
-    return Response(status_code=200)
-
-
 @router.get("/health", operation_id="health", summary="Liveness and queue state")
 def health(store: StoreDep, runner: RunnerDep) -> dict[str, object]:
     return {

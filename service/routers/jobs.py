@@ -73,7 +73,7 @@ def submit(
 def find(store: JobStore, job_id: str, kind: str) -> JobRecord:
     job = store.get(job_id)
     if job is None or job.kind != kind:
-        raise HTTPException(404, detail=f"no {kind} {job_id!r}")
+        raise Located(404, ("path", "job_id"), f"no {kind} {job_id!r}")
     return job
 
 
@@ -87,6 +87,14 @@ def finished(store: JobStore, job_id: str, kind: str) -> JobRecord:
 def encode_cursor(job: JobRecord) -> str:
     """An opaque cursor: the (created_at, id) of the last job of a page."""
     return base64.urlsafe_b64encode(json.dumps([job.created_at, job.id]).encode()).decode().rstrip("=")
+
+
+class Located(HTTPException):
+    """An HTTP error located at the request part it is about (``loc``, as the 422s are)."""
+
+    def __init__(self, status_code: int, loc: tuple[str, ...], detail: str) -> None:
+        super().__init__(status_code, detail=detail)
+        self.loc = loc
 
 
 class CursorError(HTTPException):
@@ -105,8 +113,9 @@ def decode_cursor(cursor: str) -> tuple[float, str]:
             raise ValueError
         if not math.isfinite(created_at):  # json reads 1e400 as inf: no job was created then
             raise ValueError
+        job_id.encode("utf-8")  # a lone surrogate (json reads "\ud800") is no id: UnicodeEncodeError
         return float(created_at), job_id
-    except (ValueError, TypeError, binascii.Error, UnicodeDecodeError):
+    except (ValueError, TypeError, binascii.Error, UnicodeError, RecursionError):
         raise CursorError from None
 
 
@@ -147,9 +156,11 @@ def etag(job: JobRecord) -> str:
 
 
 def cache_headers(job: JobRecord, part: str = "") -> dict[str, str]:
-    """ETag (of the job's result, or of one ``part`` of it) and Cache-Control."""
+    """ETag (of the job's result, or of one ``part`` of it) and Cache-Control: a succeeded job's
+    result is kept a day; a failed or cancelled one's status may change (the same request
+    submitted again runs it), so it is revalidated each time (``no-cache``)."""
     tag = etag(job) if not part else etag(job)[:-1] + f':{part}"'
-    return {"ETag": tag, "Cache-Control": "private, max-age=86400"}
+    return {"ETag": tag, "Cache-Control": "private, max-age=86400" if job.status == "succeeded" else "no-cache"}
 
 
 def client_has(request: Request, tag: str) -> bool:

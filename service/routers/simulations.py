@@ -171,12 +171,12 @@ def get_histories(
     ] = None,
 ) -> Any:
     job = _done(store, job_id)
-    if (not_modified := jobs.cached(request, response, job)) is not None:
-        return not_modified
     arrays = load_arrays(store.result_dir(job_id))
     names = list(dict.fromkeys(name)) if name else stored_histories(list(arrays))
-    for n in names:
+    for n in names:  # before the 304: a history the job did not keep is never "not modified"
         _require(job, arrays, n)
+    if (not_modified := jobs.cached(request, response, job)) is not None:
+        return not_modified
     if max_points is None:
         max_points = SimulationRequest.model_validate_json(job.request_json).options.max_points
     n_samples = arrays["time_s"].size
