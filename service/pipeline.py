@@ -199,6 +199,53 @@ def wave_speed_warning(contact: Wire, speed_m_s: float, who: str) -> str | None:
     )
 
 
+def slack_warning(n_slack: int, n_rows: int, members: int) -> str:
+    return (
+        f"{n_slack} of {n_rows} droppers go slack; their loads on re-tightening come from the multibody "
+        f"model and scatter from passage to passage with the phase of the sideways swing: every figure is the "
+        f"mean over {members} simulated passages per train type (life_years_p10/p90: the spread of single passages; "
+        "damage_per_year_se and life_years_ci95: the confidence of the mean)"
+    )
+
+
+def largest_relative_se(rows: list[dict[str, Any]]) -> tuple[str, float] | None:
+    """The dropper whose expected damage is least precise, and its relative standard error."""
+    precise = [row for row in rows if row["damage_per_year"] > 0]
+    if not precise:
+        return None
+    worst = max(precise, key=lambda row: row["damage_per_year_se"] / row["damage_per_year"])
+    return str(worst["id"]), float(worst["damage_per_year_se"] / worst["damage_per_year"])
+
+
+SE_WARNING_SHARE = 0.1
+"""A relative standard error of an expected damage above which a warning suggests more members."""
+
+
+def short_line_warning(a: Assessment) -> str | None:
+    run_in, run_out = edge_spans(a)
+    first, last = run_in + 1, a.line.n_spans - run_out
+    ranked = f"span {first} is" if first == last else f"spans {first}-{last} are"
+    if a.line.n_spans < STEADY_SPANS and (a.run_in_spans is None or a.run_out_spans is None):
+        return (
+            f"the line has {a.line.n_spans} spans: its loads do not reach the steady state of a long line (they "
+            f"build up over about {RUN_IN_SPANS} spans at 300 km/h, and the last {RUN_OUT_SPANS} see the model's "
+            f"end: docs/lives.md); only {ranked} ranked. Model at least {RUN_IN_SPANS} spans before and "
+            f"{RUN_OUT_SPANS} after the droppers to be assessed"
+        )
+    return None
+
+
+def bending_warning(a: Assessment) -> str | None:
+    if a.fatigue.use_moments and a.dropper_segments < 120:
+        return (
+            f"bending stress from the end moments with {a.dropper_segments} segments per dropper: the moment "
+            "peaks converge, their cycles do not yet (in the paper's rig the moments' sum of range^5 grows by "
+            "73 % from 30 to 60 segments and 27 % from 60 to 120), so bending damage is underestimated; "
+            "options.dropper_segments = 120 gets within about 10 %"
+        )
+    return None
+
+
 def _warnings(a: Assessment, rows: list[dict[str, Any]], contact: list[dict[str, Any]]) -> list[str]:
     out = [
         w
@@ -208,31 +255,15 @@ def _warnings(a: Assessment, rows: list[dict[str, Any]], contact: list[dict[str,
     k = a.ensemble.members
     slack = [row for row in rows if row["slack_time_s"] > 0]
     if slack:
+        out.append(slack_warning(len(slack), len(rows), k))
+    worst = largest_relative_se(rows)
+    if worst is not None and worst[1] > SE_WARNING_SHARE:
         out.append(
-            f"{len(slack)} of {len(rows)} droppers go slack; their loads on re-tightening come from the multibody "
-            f"model and scatter from passage to passage with the phase of the sideways swing: every figure is the "
-            f"mean over {k} simulated passages per train type (life_years_p10/p90: the spread of single passages; "
-            "damage_per_year_se and life_years_ci95: the confidence of the mean)"
+            f"the expected damage of {worst[0]} has a standard error of {100 * worst[1]:.0f} %: more members "
+            "(options.ensemble.members) narrow it as 1 / sqrt(K)"
         )
-    precise = [row for row in rows if row["damage_per_year"] > 0]
-    if precise:
-        worst = max(precise, key=lambda row: row["damage_per_year_se"] / row["damage_per_year"])
-        rel = worst["damage_per_year_se"] / worst["damage_per_year"]
-        if rel > 0.1:
-            out.append(
-                f"the expected damage of {worst['id']} has a standard error of {100 * rel:.0f} %: more members "
-                "(options.ensemble.members) narrow it as 1 / sqrt(K)"
-            )
-    run_in, run_out = edge_spans(a)
-    first, last = run_in + 1, a.line.n_spans - run_out
-    ranked = f"span {first} is" if first == last else f"spans {first}-{last} are"
-    if a.line.n_spans < STEADY_SPANS and (a.run_in_spans is None or a.run_out_spans is None):
-        out.append(
-            f"the line has {a.line.n_spans} spans: its loads do not reach the steady state of a long line (they "
-            f"build up over about {RUN_IN_SPANS} spans at 300 km/h, and the last {RUN_OUT_SPANS} see the model's "
-            f"end: docs/lives.md); only {ranked} ranked. Model at least {RUN_IN_SPANS} spans before and "
-            f"{RUN_OUT_SPANS} after the droppers to be assessed"
-        )
+    if (short := short_line_warning(a)) is not None:
+        out.append(short)
     edges = sorted({row["edge"] for row in rows if row["edge"]})
     if edges and not a.include_edges_in_critical:
         out.append(
@@ -245,13 +276,8 @@ def _warnings(a: Assessment, rows: list[dict[str, Any]], contact: list[dict[str,
                 f"{c['train_type']}, pantograph {c['pantograph']}: contact loss {c['contact_loss_pct']:.2f} % of the "
                 "time in the analysis section (mean over the members)"
             )
-    if a.fatigue.use_moments and a.dropper_segments < 120:
-        out.append(
-            f"bending stress from the end moments with {a.dropper_segments} segments per dropper: the moment "
-            "peaks converge, their cycles do not yet (in the paper's rig the moments' sum of range^5 grows by "
-            "73 % from 30 to 60 segments and 27 % from 60 to 120), so bending damage is underestimated; "
-            "options.dropper_segments = 120 gets within about 10 %"
-        )
+    if (bending := bending_warning(a)) is not None:
+        out.append(bending)
     if a.fatigue.curve.illustrative:
         out.append(
             f"S-N curve {a.fatigue.curve.name!r} is illustrative (no public dropper S-N curve exists): lives are "

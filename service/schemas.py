@@ -1138,8 +1138,10 @@ class StudyVariant(Strict):
     )
     line: LineVariantSpec = Field(
         description="Fields overriding the study's line (preset ignored), e.g. a CW tension alone "
-        "({'contact': {'tension_n': 25000}}: a wire's other fields stay the line's); a variant's spans "
-        "replace the line's uniform layout fields and its uniform layout fields replace the line's spans"
+        "({'contact': {'tension_n': 25000}}: a wire's and the steady arm's other fields stay the line's; a "
+        "stitch_wire is given whole); a variant's spans replace the line's uniform layout fields and its "
+        "uniform layout fields replace the line's spans. The droppers (their ids) must stay the line's; "
+        "their positions may move (other span lengths: variant_positions_m)"
     )
 
 
@@ -1194,7 +1196,10 @@ class StudyResult(BaseModel):
 
     cases: list[StudyCase] = Field(description="Variants outermost, then speeds in the request's order")
     dropper_ids: list[str] = Field(description="The droppers assessed, 'span-k'")
-    positions_m: list[float] = Field(description="Their positions along the line [m]")
+    positions_m: list[float] = Field(description="Their positions along the study's (base) line [m]")
+    variant_positions_m: dict[str, list[float]] | None = Field(
+        None, description="Each variant's dropper positions [m] ('base' included): a variant may move them"
+    )
     edge: list[str | None] = Field(description="'run-in' / 'run-out' for droppers in the edge spans, else null")
     members: WholeInt = Field(description="Passages simulated per case (K)")
     life_years: list[list[float | None]] = Field(

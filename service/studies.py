@@ -24,9 +24,18 @@ import numpy.typing as npt
 
 from models._process import stop_pool, wait_result
 from models.assessment import AssessmentResult, member_pool, run_member, summarise
+from models.line import SteadyArm
 
 from .convert import LINE_PRESETS, assessment_from_request
-from .pipeline import wave_speed_warning
+from .pipeline import (
+    SE_WARNING_SHARE,
+    _rows,
+    bending_warning,
+    largest_relative_se,
+    short_line_warning,
+    slack_warning,
+    wave_speed_warning,
+)
 from .schemas import UNIFORM_LAYOUT, AssessmentRequest, StudyRequest
 
 
@@ -50,6 +59,11 @@ def case_requests(req: StudyRequest) -> list[tuple[str, float, AssessmentRequest
             for wire in ("messenger", "contact"):
                 if wire in overrides:
                     overrides[wire] = patched_wire(line, wire, overrides[wire])
+            if variant.line.steady_arm is not None:  # the fields given change, the others stay the line's
+                overrides["steady_arm"] = {
+                    **base_steady_arm(line),
+                    **variant.line.steady_arm.model_dump(mode="json", exclude_unset=True),
+                }
             if "spans" in overrides:  # a variant's own layout replaces the base's, either way
                 line.update(dict.fromkeys(UNIFORM_LAYOUT))
             elif any(k in overrides for k in UNIFORM_LAYOUT):
@@ -78,6 +92,14 @@ def patched_wire(line: dict[str, Any], wire: str, patch: dict[str, Any]) -> dict
     if "type" in given:
         merged = {k: v for k, v in merged.items() if k not in ("mass_per_length_kg_m", "bending_stiffness_nm2")}
     return {**merged, **given}
+
+
+def base_steady_arm(line: dict[str, Any]) -> dict[str, Any]:
+    """The study line's steady arm (as dumped: given, or its preset's, or the model's default)."""
+    if line.get("steady_arm") is not None:
+        return dict(line["steady_arm"])
+    arm = LINE_PRESETS[line["preset"]].steady_arm if line.get("preset") is not None else SteadyArm()
+    return {"mass_kg": arm.mass_kg, "vertical_stiffness_n_m": arm.vertical_stiffness_n_m}
 
 
 # --- executors ---------------------------------------------------------------------------------
@@ -225,6 +247,11 @@ class StudyOutcome:
     results: list[AssessmentResult]
 
     @property
+    def variant_positions_m(self) -> dict[str, list[float]]:
+        """Each variant's dropper positions [m] (a variant may move them: other span lengths)."""
+        return {c["variant"]: [float(x) for x in r.position_m] for c, r in zip(self.cases, self.results, strict=True)}
+
+    @property
     def life_years(self) -> npt.NDArray[np.float64]:
         """(n_cases, n_droppers) expected lives; inf = no damage."""
         return np.array([r.lives.life_years for r in self.results])
@@ -298,6 +325,7 @@ def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
             "droppers in the run-in and run-out spans (edge) see the model's start or end rather than the line and "
             "are left out of each case's critical_dropper (options.include_edges_in_critical)"
         )
+    warnings.extend(case_warnings(outcome))
     curve = first.fatigue.curve
     if curve.illustrative:
         warnings.append(
@@ -319,10 +347,56 @@ def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
         "life_years_p90": table(np.array([r.lives.life_years_p90 for r in outcome.results])),
         "damage_per_year": [[float(v) for v in r.lives.damage_per_year] for r in outcome.results],
         "damage_per_year_se": [[float(v) for v in r.lives.damage_per_year_se] for r in outcome.results],
+        "variant_positions_m": outcome.variant_positions_m,
         "curve": {"name": curve.name, "illustrative": curve.illustrative, "amplitude_unit": curve.amplitude_unit},
         "include_edges_in_critical": first.include_edges_in_critical,
         "warnings": warnings,
     }
+
+
+def _listed(where: list[str], limit: int = 3) -> str:
+    return ", ".join(where[:limit]) + (f" and {len(where) - limit} more" if len(where) > limit else "")
+
+
+def case_warnings(outcome: StudyOutcome) -> list[str]:
+    """What an assessment of each case would warn of, said once for the study: the short line
+    and the bending segments (the same in every case), the slack droppers and the least precise
+    expected damage (over the cases), and every case with contact loss."""
+    out: list[str] = []
+    first = outcome.results[0].assessment
+    for once in (short_line_warning(first), bending_warning(first)):
+        if once is not None:
+            out.append(once)
+    rows = [_rows(r) for r in outcome.results]
+    where = [f"{c['variant']} at {c['speed_kmh']:g} km/h" for c in outcome.cases]
+    slack = [sum(row["slack_time_s"] > 0 for row in case) for case in rows]
+    if any(slack):
+        k = max(range(len(slack)), key=slack.__getitem__)
+        out.append(
+            f"in {sum(s > 0 for s in slack)} of {len(slack)} case(s) droppers go slack (most: {where[k]}, "
+            + slack_warning(slack[k], len(rows[k]), first.ensemble.members)
+            + ")"
+        )
+    worst = [(se, where[i]) for i, case in enumerate(rows) if (se := largest_relative_se(case)) is not None]
+    if worst:
+        (dropper, rel), case = max(worst, key=lambda w: w[0][1])
+        if rel > SE_WARNING_SHARE:
+            out.append(
+                f"the least precise expected damage, {dropper} in {case}, has a standard error of {100 * rel:.0f} %: "
+                "more members (options.ensemble.members) narrow it as 1 / sqrt(K)"
+            )
+    lost = [
+        f"{where[i]} (pantograph {s['pantograph']}: {s['contact_loss_pct']:.2f} %)"
+        for i, c in enumerate(outcome.cases)
+        for s in c["contact_force"]
+        if s["contact_loss_pct"] > 0
+    ]
+    if lost:
+        out.append(
+            f"contact loss in the analysis section (time share, mean over the members) in {len(lost)} case(s): "
+            + _listed(lost)
+        )
+    return out
 
 
 def study_plot(summary: dict[str, Any]) -> bytes:
@@ -333,22 +407,36 @@ def study_plot(summary: dict[str, Any]) -> bytes:
     fig = Figure(figsize=(9, 4))
     ax = fig.subplots()
     cases = summary["cases"]
-    life = np.array([[np.nan if v is None else v for v in row] for row in summary["life_years"]], dtype=float)
+    # null: an infinite life (no damage), counted as such in the median
+    life = np.array([[np.inf if v is None else v for v in row] for row in summary["life_years"]], dtype=float)
     ranked = bool(summary.get("include_edges_in_critical", False))
     inside = np.array([ranked or e is None for e in summary["edge"]])  # as the cases rank them
     life = life[:, inside] if inside.any() else life
     variants = sorted({c["variant"] for c in cases}, key=[c["variant"] for c in cases].index)
-    for variant in variants:
-        rows = [k for k, c in enumerate(cases) if c["variant"] == variant]
-        speeds = [cases[k]["speed_kmh"] for k in rows]
-        ax.semilogy(speeds, np.nanmin(life[rows], axis=1), "o-", label=f"{variant}: shortest expected life")
+    all_speeds = [c["speed_kmh"] for c in cases]
+    finite = life[np.isfinite(life)]
+    cap = float(finite.max()) * 3.0 if finite.size else 1.0  # where "no damage" is marked
+    for i, variant in enumerate(variants):
+        rows = sorted((k for k, c in enumerate(cases) if c["variant"] == variant), key=lambda k: cases[k]["speed_kmh"])
+        speeds = np.array([cases[k]["speed_kmh"] for k in rows])
+        shortest, median = life[rows].min(axis=1), np.median(life[rows], axis=1)
+        ok = np.isfinite(shortest)
+        color = f"C{i % 10}"
+        ax.plot(speeds[ok], shortest[ok], "o-", color=color, label=f"{variant}: shortest expected life")
         ax.fill_between(
-            speeds,
-            np.nanmin(life[rows], axis=1),
-            np.nanpercentile(life[rows], 50, axis=1),
+            speeds[ok],
+            shortest[ok],
+            np.minimum(median[ok], cap),
+            color=color,
             alpha=0.15,
             label=f"{variant}: shortest to median dropper life",
         )
+        if (~ok).any():
+            ax.plot(speeds[~ok], np.full((~ok).sum(), cap), "^", color=color, mfc="none",
+                    label=f"{variant}: no damage (infinite life)")  # fmt: skip
+    ax.set_yscale("log")
+    pad = max(5.0, 0.05 * (max(all_speeds) - min(all_speeds)))
+    ax.set_xlim(min(all_speeds) - pad, max(all_speeds) + pad)
     ax.set_xlabel("train speed [km/h]")
     ax.set_ylabel("dropper fatigue life [years]")
     ax.set_title(f"Dropper life against speed ({summary['members']} passages per case; band: up to the median dropper)")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,7 @@ from models.presets import EN50318_LINE
 from service.app import create_app
 from service.schemas import StudyRequest
 from service.settings import Settings
-from service.studies import DaskExecutor, LocalExecutor, case_requests, run_study
+from service.studies import DaskExecutor, LocalExecutor, case_requests, run_study, study_plot
 
 from .test_service_e2e import PNG, running
 
@@ -85,6 +86,26 @@ def test_a_variant_wire_gives_only_what_changes() -> None:
     assert given.contact.model_dump() == {**own, "tension_n": 25e3, "bending_stiffness_nm2": None}
 
 
+def test_a_variant_steady_arm_gives_only_what_changes() -> None:
+    req = StudyRequest.model_validate(
+        {
+            **STUDY,
+            "line": {**STUDY["line"], "steady_arm": {"mass_kg": 2.5}},
+            "speeds_kmh": [250],
+            "variants": [{"name": "sprung", "line": {"steady_arm": {"vertical_stiffness_n_m": 5000.0}}}],
+        }
+    )
+    _, sprung = (c[2].line for c in case_requests(req))
+    assert sprung.steady_arm is not None
+    assert sprung.steady_arm.model_dump() == {"mass_kg": 2.5, "vertical_stiffness_n_m": 5000.0}
+    req = StudyRequest.model_validate(
+        {**STUDY, "speeds_kmh": [250], "variants": [{"name": "heavy", "line": {"steady_arm": {"mass_kg": 3.0}}}]}
+    )
+    _, heavy = (c[2].line for c in case_requests(req))
+    assert heavy.steady_arm is not None
+    assert heavy.steady_arm.vertical_stiffness_n_m == EN50318_LINE.steady_arm.vertical_stiffness_n_m
+
+
 def test_a_variants_layout_replaces_the_lines_either_way() -> None:
     """A variant with spans on a uniform line (n_spans given), and a uniform variant on a line of
     spans: the variant's layout is used, not a 422 for fields the variant never sent."""
@@ -128,6 +149,24 @@ def test_a_dask_local_cluster_gives_the_lives_of_the_local_pool() -> None:
     # what an operator asks: raising the speed shortens the shortest life
     shortest = expected.life_years.min(axis=1)
     assert shortest[-1] < shortest[0]
+
+
+def test_the_life_plot_sorts_the_speeds_and_marks_infinite_lives() -> None:
+    """Speeds in any order (they need only be distinct) are drawn in order; a case without damage
+    (every life null) is marked, not dropped as NaN, and no numpy warning is raised."""
+    speeds = [320.0, 200.0, 260.0]
+    cases = [{"variant": v, "speed_kmh": s} for v in ("base", "CW 25 kN") for s in speeds]
+    life = [[1e4 / (s / 100) ** 5 * k for k in (1, 2, 3, 5)] for s in speeds]
+    summary = {
+        "cases": cases,
+        "life_years": life + [[None] * 4] * 3,  # the variant does no damage
+        "edge": [None] * 4,
+        "members": 2,
+    }
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        png = study_plot(summary)
+    assert png.startswith(PNG)
 
 
 def test_bad_studies_answer_422(tmp_path: Path) -> None:
@@ -176,3 +215,7 @@ def test_a_study_over_http_on_the_local_pool_and_on_dask(tmp_path: Path) -> None
     assert any(w.startswith("every dropper assessed lies in a run-in or run-out span") for w in warnings)
     assert any("most damaged of the edge droppers" in w for w in warnings)
     assert any("illustrative" in w for w in warnings) and results["local"]["curve"]["illustrative"] is True
+    # what an assessment of each case warns of, said once: the short line, the slack droppers
+    assert any(w.startswith("the line has 3 spans") for w in warnings)
+    assert any("droppers go slack" in w and "case(s)" in w for w in warnings)
+    assert results["local"]["variant_positions_m"] == {"base": results["local"]["positions_m"]}

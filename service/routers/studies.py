@@ -69,10 +69,16 @@ def create_study(
         if base_ids is None:
             base_ids = ids
         elif ids != base_ids:
+            replaced = (
+                " (its uniform layout fields replaced the line's spans with the preset's layout: give the "
+                "variant spans instead)"
+                if req.line.spans is not None and (case.line.spans is None)
+                else ""
+            )
             raise SpecError(
                 (*prefix, "line"),
                 f"a variant must keep the droppers the study assesses ({len(base_ids)} on the base line, "
-                f"{len(ids)} here, or other ids): its cases are compared dropper by dropper; "
+                f"{len(ids)} here, or other ids){replaced}: its cases are compared dropper by dropper; "
                 "study a line of another layout as a study of its own",
             )
     if runs > settings.max_member_runs:
