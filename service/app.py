@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import sqlite3
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -138,6 +139,17 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
     @app.exception_handler(SpecError)
     async def spec_error(_: Request, exc: SpecError) -> JSONResponse:
         return ErrorResponse(status_code=422, content={"detail": [exc.detail()]})
+
+    @app.exception_handler(sqlite3.Error)
+    async def store_error(request: Request, exc: sqlite3.Error) -> Response:
+        """The job store failing under a request (a full disk, a read-only file): the service's
+        state, not the request's fault, and worth retrying (503), logged as any internal error."""
+        await internal_error(request, exc)
+        return ErrorResponse(
+            status_code=503,
+            content=error_body([], f"the job store cannot be used now ({exc}): see GET /ready", "service_unavailable"),
+            headers={"Retry-After": "30"},
+        )
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:

@@ -21,6 +21,10 @@ KINDS = ("assessment", "study", "simulation")
 STATES = ("queued", "running", "succeeded", "failed", "cancelled")
 
 
+HTTP_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS", "TRACE", "CONNECT"})
+"""The request methods (RFC 9110 9.1, PATCH: RFC 5789) the metrics label as themselves; any other is "other"."""
+
+
 class JobCollector(Collector):
     """Job figures from the store, at each scrape."""
 
@@ -68,5 +72,6 @@ class Metrics:
         self.registry.register(JobCollector(store))
 
     def observe(self, method: str, route: str, status: int, seconds: float) -> None:
+        method = method if method in HTTP_METHODS else "other"  # a client's own verb is no new series
         self.requests.labels(method, route, str(status)).inc()
         self.latency.labels(method, route).observe(seconds)

@@ -195,7 +195,7 @@ class RequestContext:
                 await self.app(inner_scope, receive_within_limit, send_head if head else send_with_id)
         finally:
             seconds = time.perf_counter() - t0
-            route = getattr(scope.get("route"), "path", None) or "unmatched"
+            route = getattr(inner_scope.get("route"), "path", None) or "unmatched"  # set by the router
             if self.observe is not None:
                 self.observe(str(scope.get("method")), route, status, seconds)
             log.log(

@@ -35,6 +35,15 @@ log = logging.getLogger("dropperlife.jobs")
 TIMEOUT_GRACE_S = 10.0
 """How long past the runtime limit a job's worker may take to stop before it is killed [s]."""
 
+CANCEL_GRACE_S = 10.0
+"""How long a worker whose job was cancelled (or purged, or superseded) may take to notice it at
+its next progress report (every half second or so) before it is killed [s]."""
+
+MAX_UNEXPLAINED_REQUEUES = 3
+"""A job whose worker pool broke this many times in a row while it ran, without its own worker
+being known to have died (it may die before it can report its pid), fails instead of being
+queued again for ever."""
+
 
 def _event(event: str, **fields: object) -> str:
     """One structured log line (JSON)."""
@@ -167,6 +176,9 @@ class JobRunner:
         self.timeout_s = timeout_s
         self._pool: ProcessPoolExecutor | None = None
         self._running: dict[Future[str], tuple[str, int, float]] = {}
+        self._pids: dict[Future[str], int] = {}  # each running job's worker, once it reported it
+        self._orphaned: dict[Future[str], float] = {}  # since when its job is no longer its own
+        self._requeues: dict[str, int] = {}  # unexplained requeues in a row, by job
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -268,6 +280,8 @@ class JobRunner:
     def _done(self, fut: Future[str]) -> None:
         with self._lock:
             job_id, attempt, _ = self._running.pop(fut, ("", 0, 0.0))
+            self._pids.pop(fut, None)
+            self._orphaned.pop(fut, None)
             pool = self._pool
         if not job_id:
             return
@@ -275,16 +289,31 @@ class JobRunner:
             log.info(_event("job", id=job_id, status="interrupted", attempt=attempt, reason="server stopping"))
             return
         exc = fut.exception()
+        if not isinstance(exc, BrokenProcessPool):
+            self._requeues.pop(job_id, None)
         if exc is None:
             log.info(_event("job", id=job_id, status=fut.result(), attempt=attempt))
         elif isinstance(exc, BrokenProcessPool):
             # The pool is broken for every job it ran: fail the job whose worker died, run the
             # others (their workers were stopped by the pool, not by their job) again.
-            code = self._exit_code(pool, self.store.worker_pid(job_id))
-            if code is None or code == -signal.SIGTERM:
+            code = self._exit_code(pool, self._worker_of(job_id, attempt))
+            unexplained = self._requeues.get(job_id, 0) + 1
+            if (code is None or code == -signal.SIGTERM) and unexplained >= MAX_UNEXPLAINED_REQUEUES:
+                self._requeues.pop(job_id, None)
+                log.error(_event("job", id=job_id, status="failed", reason="pool broke again and again"))
+                self.store.finish(
+                    job_id,
+                    attempt,
+                    "failed",
+                    error=f"the worker pool broke {unexplained} times in a row while this job ran (a worker that "
+                    "dies at its start, e.g. out of memory, is not told apart from the job's): check the server log",
+                )
+            elif code is None or code == -signal.SIGTERM:
+                self._requeues[job_id] = unexplained
                 log.warning(_event("job", id=job_id, status="queued", reason="pool broke under another job"))
                 self.store.release(job_id, attempt)
             else:
+                self._requeues.pop(job_id, None)
                 log.error(_event("job", id=job_id, status="failed", reason="worker died", exit_code=code))
                 self.store.finish(
                     job_id,
@@ -326,15 +355,34 @@ class JobRunner:
             time.sleep(0.02)
         return None
 
+    def _worker_of(self, job_id: str, attempt: int) -> int | None:
+        """The pid the worker of this attempt reported (None before it did, or for another attempt)."""
+        job = self.store.get(job_id)
+        return job.worker_pid if job is not None and job.attempt == attempt else None
+
     def _watch_timeouts(self) -> None:
         """A worker stops its job at the limit itself (it checks every half second); one that
         has not done so ``TIMEOUT_GRACE_S`` later is stuck: its job fails and the worker is
         killed with everything it started (the pool then breaks: the other running jobs are
-        queued again)."""
+        queued again). A worker whose job is no longer its own (cancelled, purged, run again
+        under a new attempt) stops at its next progress report; one that has not done so
+        ``CANCEL_GRACE_S`` later is killed the same way, so it cannot hold its slot for ever."""
         now = time.monotonic()
         with self._lock:
             items = list(self._running.items())
-        for _, (job_id, attempt, t0) in items:
+        for fut, (job_id, attempt, t0) in items:
+            job = self.store.get(job_id)
+            mine = job is not None and job.attempt == attempt and job.status == "running"
+            if mine and fut not in self._pids and job is not None and job.worker_pid is not None:
+                self._pids[fut] = job.worker_pid  # kept: once the job is gone the store no longer says
+            if not mine:
+                since = self._orphaned.setdefault(fut, now)
+                pid = self._pids.get(fut)
+                if now - since > CANCEL_GRACE_S and pid is not None and not fut.done():
+                    log.error(_event("job", id=job_id, status="stopped", reason="no longer its job", worker=pid))
+                    self._pids.pop(fut, None)
+                    kill_tree(pid)
+                continue
             if now - t0 > self.timeout_s + TIMEOUT_GRACE_S:
                 stopped = self.store.finish(
                     job_id,

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import shutil
 import sqlite3
+import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -41,6 +42,7 @@ CREATE TABLE IF NOT EXISTS jobs (
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status, created_at);
 CREATE INDEX IF NOT EXISTS jobs_kind ON jobs (kind, created_at, id);
 CREATE TABLE IF NOT EXISTS purged_attempts (id TEXT PRIMARY KEY, attempt INTEGER NOT NULL);
+CREATE TABLE IF NOT EXISTS write_probe (id INTEGER PRIMARY KEY);
 """
 
 ACTIVE = ("queued", "running")
@@ -64,6 +66,8 @@ class JobRecord:
     summary: dict[str, Any] | None
     owner: str | None = None
     """Name of the API key that submitted the job (None without keys)."""
+    worker_pid: int | None = None
+    """The process running the current attempt, once it reported it (None before)."""
 
     @classmethod
     def from_row(cls, row: sqlite3.Row) -> JobRecord:
@@ -83,6 +87,7 @@ class JobRecord:
             timings=json.loads(row["timings_json"]),
             summary=json.loads(row["summary_json"]) if row["summary_json"] else None,
             owner=row["owner"],
+            worker_pid=row["worker_pid"],
         )
 
 
@@ -201,8 +206,8 @@ class JobStore:
         with self._connect() as con:
             con.execute("BEGIN IMMEDIATE")
             cur = con.execute(
-                "UPDATE jobs SET status='running', attempt=attempt+1, started_at=?, stage=NULL, progress=0 "
-                "WHERE id=? AND status='queued'",
+                "UPDATE jobs SET status='running', attempt=attempt+1, started_at=?, stage=NULL, progress=0, "
+                "worker_pid=NULL WHERE id=? AND status='queued'",
                 (time.time(), job_id),
             )
             attempt = None
@@ -315,6 +320,19 @@ class JobStore:
         """Raise if the database cannot be read (readiness)."""
         with self._connect() as con:
             con.execute("SELECT 1 FROM jobs LIMIT 1").fetchall()
+
+    def check_writable(self) -> None:
+        """Raise if the database or the results folder cannot be written (readiness): a write
+        rolled back (SQLite opens a file it may not write read-only, and a transaction alone
+        does not find out) and a file made and removed in the results folder."""
+        with self._connect() as con:
+            con.execute("BEGIN IMMEDIATE")
+            try:
+                con.execute("INSERT OR REPLACE INTO write_probe (id) VALUES (1)")
+            finally:
+                con.execute("ROLLBACK")
+        with tempfile.NamedTemporaryFile(dir=self.results_dir, prefix=".ready-"):
+            pass
 
     def purge(self, job_id: str) -> bool:
         """Delete a finished (succeeded, failed or cancelled) job and its result files; False if

@@ -278,3 +278,92 @@ def test_stopping_after_a_job_leaks_no_semaphores(tmp_path: Path) -> None:
         _, err = proc.communicate(timeout=30)
     assert time.monotonic() - t0 < 10.0
     assert b"leaked" not in err, err[-2000:]
+
+
+def test_head_and_unknown_methods_are_counted_under_bounded_labels(tmp_path: Path) -> None:
+    with TestClient(create_app(Settings(data_dir=tmp_path), start_runner=False)) as c:
+        c.head("/health")
+        c.head("/v1/presets")
+        c.request("FROBNICATE", "/health")
+        got = samples(c.get("/metrics").text)
+    head = (("method", "HEAD"), ("route", "/health"), ("status", "200"))
+    assert got[("dropperlife_http_requests_total", head)] == 1  # the route HEAD answered (was "unmatched")
+    assert got[("dropperlife_http_requests_total", (("method", "HEAD"), ("route", "/v1/presets"), ("status", "200")))]
+    methods = {dict(labels)["method"] for (name, labels) in got if name == "dropperlife_http_requests_total"}
+    assert methods == {"HEAD", "other"}  # (the scrape itself is counted after it answers)
+
+
+def test_ready_says_when_the_store_cannot_be_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sqlite3
+
+    with TestClient(create_app(Settings(data_dir=tmp_path), start_runner=False)) as c:
+        store: JobStore = c.app.state.store  # type: ignore[attr-defined]
+
+        def read_only() -> None:
+            raise sqlite3.OperationalError("attempt to write a readonly database")
+
+        monkeypatch.setattr(store, "check_writable", read_only)
+        r = c.get("/ready")
+        assert r.status_code == 503 and "cannot be written" in r.json()["store"]["reason"]
+        monkeypatch.setattr(store, "submit", lambda *a, **k: read_only())
+        r = c.post("/v1/assessments", json={"train": {"speed_kmh": 250}, "traffic": {"trains_per_day": 1}})
+        assert r.status_code == 503 and r.headers["retry-after"] == "30"
+        assert "job store cannot be used now" in r.json()["detail"][0]["msg"]
+    store = JobStore(tmp_path / "fresh")
+    store.check_writable()  # a store that can be written passes
+    assert not [p for p in store.results_dir.iterdir()]  # and leaves nothing behind
+
+
+def test_a_worker_whose_job_was_cancelled_and_that_hangs_is_killed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The cancel takes effect at the worker's next progress report; a hung worker makes none,
+    so the runner kills it past CANCEL_GRACE_S (before, it held its slot for ever)."""
+    from concurrent.futures import Future
+
+    import service.runner
+
+    store = JobStore(tmp_path)
+    job, _ = store.submit("a1", "assessment", "{}", "h1")
+    attempt = store.claim(job.id)
+    assert attempt is not None
+    store.set_worker(job.id, attempt, 4242)
+    runner = service.runner.JobRunner(store, workers=1, timeout_s=3600.0)
+    fut: Future[str] = Future()
+    runner._running[fut] = (job.id, attempt, 0.0)
+    killed: list[int] = []
+    monkeypatch.setattr(service.runner, "kill_tree", killed.append)
+    monkeypatch.setattr(service.runner, "CANCEL_GRACE_S", 0.0)
+    monkeypatch.setattr(service.runner.time, "monotonic", lambda: 1.0)
+    runner._watch_timeouts()  # its own job, running: the worker's pid is noted
+    assert killed == []
+    store.cancel(job.id)
+    runner._watch_timeouts()  # no longer its job: noticed
+    monkeypatch.setattr(service.runner.time, "monotonic", lambda: 2.0)
+    runner._watch_timeouts()  # and past the grace: killed
+    assert killed == [4242]
+
+
+def test_a_job_whose_pool_breaks_again_and_again_fails_instead_of_cycling(tmp_path: Path) -> None:
+    """A worker that dies before it reports its pid (an out-of-memory kill at its start) is not
+    told apart from an innocent job's: after MAX_UNEXPLAINED_REQUEUES the job fails."""
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    import service.runner
+
+    store = JobStore(tmp_path)
+    job, _ = store.submit("a1", "assessment", "{}", "h1")
+    runner = service.runner.JobRunner(store, workers=1, timeout_s=3600.0)
+    for k in range(service.runner.MAX_UNEXPLAINED_REQUEUES):
+        attempt = store.claim(job.id)
+        assert attempt == k + 1
+        fut: Future[str] = Future()
+        runner._running[fut] = (job.id, attempt, 0.0)
+        fut.set_exception(BrokenProcessPool("a worker died"))
+        runner._done(fut)
+    record = store.get(job.id)
+    assert record is not None and record.status == "failed"
+    assert record.error is not None and "broke 3 times in a row" in record.error
+    if runner._pool is not None:
+        runner._pool.shutdown()

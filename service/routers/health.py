@@ -49,6 +49,11 @@ def ready(store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> Any:
         checks["store"] = {"ok": True}
     except Exception as exc:  # any failure to read the database means not ready
         checks["store"] = {"ok": False, "reason": f"the job database cannot be read ({exc})"}
+    else:
+        try:
+            store.check_writable()
+        except Exception as exc:  # jobs could be neither queued nor finished, nor results saved
+            checks["store"] = {"ok": False, "reason": f"the job store cannot be written ({exc})"}
     reason = runner.ready
     checks["pool"] = {"ok": reason is None, "workers": runner.workers} | ({"reason": reason} if reason else {})
     if settings.dask_scheduler:
