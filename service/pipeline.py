@@ -325,5 +325,6 @@ def run_assessment_job(store: Any, record: Any, progress: Any) -> dict[str, Any]
         raise
     executor.close()
     out = outcome(result)
+    progress.report("members", 1.0)  # a job cancelled (or purged) by now writes no files
     save(out, store.result_dir(record.id))
     return out.summary

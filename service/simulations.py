@@ -212,7 +212,7 @@ def run_simulation_job(store: Any, record: Any, progress: Any) -> dict[str, Any]
             progress=lambda f: progress.report("catenary", f),
             force_filter=sim.force_filter,
         )
-    progress.report("storing", 0.0)
+    progress.report("storing", 0.0)  # a job cancelled (or purged) by now writes no files
     histories = req.options.histories
     save_arrays(arrays_of(sim, result, histories), store.result_dir(record.id))
     progress.report("storing", 1.0)

@@ -461,6 +461,7 @@ def run_study_job(store: Any, record: Any, progress: Any) -> dict[str, Any]:
         raise
     executor.close()
     summary = study_summary(outcome)
+    progress.report("members", 1.0)  # a job cancelled (or purged) by now writes no files
     folder: Path = store.result_dir(record.id)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "life.png").write_bytes(study_plot(summary))
