@@ -54,8 +54,11 @@ pantograph-catenary simulation (validated against EN 50318:2002), drives a multi
 every dropper with the motion of its ends, rainflow-counts the loads and returns every
 dropper's damage per passage and fatigue life.
 
-Units are SI with the unit in every field name (`tension_n`, `span_length_m`), except the
-train speed (`speed_kmh`) and the section area (`area_mm2`). The preset S-N curves are
+Units are SI with the unit in every field name (`tension_n`, `span_length_m`), except where
+engineers read other units, said in the name too: the train speed (`speed_kmh`), the section
+area (`area_mm2`), uplifts and sideways amplitudes in millimetres (`uplift_max_mm`,
+`ambient_sideways_mm`) and shares in per cent (`contact_loss_pct`, `static_force_sigma_pct`).
+The exported arrays (`arrays.npz`, history CSVs) are SI throughout (`uplift_m`, `speed_m_s`). The preset S-N curves are
 **illustrative** (no public dropper S-N curve exists): bring your own for design decisions.
 """
 

@@ -244,8 +244,8 @@ class LineSpec(Strict):
         le=ml.MAX_SYSTEM_HEIGHT_M,
         description="Mid-span pre-sag of the contact wire [m], below system_height_m",
     )
-    messenger: WireSpec | None = None
-    contact: WireSpec | None = None
+    messenger: WireSpec | None = Field(None, description="The messenger wire (default: the preset's)")
+    contact: WireSpec | None = Field(None, description="The contact wire (default: the preset's)")
     dropper_stiffness_n_m: float | None = Field(
         None, gt=0, le=ml.MAX_DROPPER_STIFFNESS_N_M, description="Axial stiffness of a dropper [N/m]"
     )
@@ -255,7 +255,9 @@ class LineSpec(Strict):
     dropper_clamp_mass_cw_kg: float | None = Field(
         None, ge=0, le=ml.MAX_POINT_MASS_KG, description="Dropper clamp on the contact wire [kg]"
     )
-    steady_arm: SteadyArmSpec | None = None
+    steady_arm: SteadyArmSpec | None = Field(
+        None, description="The steady arm at every support (default: the preset's, or a 1 kg hinged arm)"
+    )
     mw_support_stiffness_n_m: (
         Annotated[float, Field(gt=0, le=ml.MAX_SUPPORT_STIFFNESS_N_M)] | Literal["rigid"] | None
     ) = Field(None, description="Vertical stiffness of the messenger support [N/m], or 'rigid'")
@@ -417,7 +419,7 @@ class TrainTypeSpec(Strict):
         max_length=60,
         description="Label of the train type in the results (unique; Unicode NFC, surrounding spaces removed)",
     )
-    train: TrainSpec
+    train: TrainSpec = Field(description="The type's train: its timetable speed and raised pantographs")
     trains_per_day: float = Field(
         ge=MIN_TRAINS_PER_DAY, le=MAX_TRAINS_PER_DAY, description="Trains of this type per day on the track [1/day]"
     )
@@ -500,7 +502,11 @@ class MeanStressSpec(Strict):
         }
     )
 
-    method: Literal["none", "goodman", "gerber", "swt", "walker"] = "none"
+    method: Literal["none", "goodman", "gerber", "swt", "walker"] = Field(
+        "none",
+        description="Mean-stress correction: none, goodman or gerber (with ultimate), swt (Smith-Watson-Topper) "
+        "or walker (with walker_gamma); docs/fatigue.md",
+    )
     ultimate: float | None = Field(
         None, gt=0, description="Ultimate strength, curve's unit: required by goodman and gerber, else null"
     )
@@ -559,7 +565,9 @@ class FatigueSpec(Strict):
         description="Override the curve's Miner variant (slope below the knee); not with a custom curve that "
         "gives its own k2 (422)",
     )
-    mean_stress: MeanStressSpec = Field(default_factory=MeanStressSpec)
+    mean_stress: MeanStressSpec = Field(
+        default_factory=MeanStressSpec, description="Mean-stress correction of the cycles (default: none)"
+    )
     safety_factor_load: float = Field(1.0, ge=1, le=100, description="Factor on the load before damage")
     safety_factor_life: float = Field(1.0, ge=1, le=100, description="Factor dividing the life")
     section: SectionSpec | None = Field(
@@ -768,11 +776,15 @@ class AssessmentRequest(Strict):
         },
     )
 
-    line: LineSpec = Field(default_factory=LineSpec)
+    line: LineSpec = Field(default_factory=LineSpec, description="The catenary (default: the EN 50318 preset)")
     train: TrainSpec | None = Field(None, description="The one train (with traffic.trains_per_day)")
-    traffic: TrafficSpec
-    fatigue: FatigueSpec = Field(default_factory=FatigueSpec)
-    options: OptionsSpec = Field(default_factory=OptionsSpec)
+    traffic: TrafficSpec = Field(description="Trains a day: one train's count, or a mix of train types")
+    fatigue: FatigueSpec = Field(
+        default_factory=FatigueSpec, description="S-N curve, mean-stress correction, safety factors"
+    )
+    options: OptionsSpec = Field(
+        default_factory=OptionsSpec, description="Ensemble, droppers, spans, filter and numerical options"
+    )
     in_service: InServiceSpec | None = Field(None, description="For the remaining life")
 
 
@@ -780,7 +792,10 @@ class AssessmentRequest(Strict):
 
 
 class ErrorItem(BaseModel):
-    loc: list[str | int] = Field(description="Where: ['body', field, ...], ['query', name], ['header', name] or []")
+    loc: list[str | int] = Field(
+        description="Where: ['body', field or list index, ...], ['query', name], ['path', name], ['header', name], "
+        "or [] (not about one part of the request)"
+    )
     msg: str = Field(description="What is wrong and why, for a person to read")
     type: str = Field(description="Machine-readable kind (e.g. value_error, limit_exceeded, not_found, queue_full)")
 
@@ -862,8 +877,8 @@ class ContactForceStatistics(BaseModel):
 class ContactStatisticsOut(ContactForceStatistics):
     train_type: str = Field(description="Train type (its name in the traffic)")
     mean_n: float = Field(
-        description="Mean over the members of each statistic (EN 50318, filtered as options.contact_force_filter "
-        "says: the ideal 20 Hz low-pass by default)"
+        description="Mean contact force [N] (EN 50318, filtered as options.contact_force_filter says: the ideal "
+        "20 Hz low-pass by default); this and every statistic here are means over the members"
     )
     uplift_max_mm: float = Field(description="Largest uplift of the contact wire at a support in the section [mm]")
     std_over_members: dict[str, float] = Field(description="Standard deviation of each statistic over the members")
@@ -1060,12 +1075,14 @@ class FatigueRequest(Strict):
         description="End-fitting moment history [N m], as many samples as force_n; only with a stress-based curve "
         "and fatigue.section.bending 'stranded-wire' (422 otherwise: it would be ignored)",
     )
-    cycles: CyclesSpec | None = None
+    cycles: CyclesSpec | None = Field(None, description="Cycles counted already (instead of force_n)")
     residue: Literal["repeat", "half", "drop"] = Field(
         "repeat", description="Residue of the rainflow count of force_n (not with cycles, which are counted already)"
     )
-    fatigue: FatigueSpec = Field(default_factory=FatigueSpec)
-    traffic: TrainTrafficSpec | None = None
+    fatigue: FatigueSpec = Field(
+        default_factory=FatigueSpec, description="S-N curve, mean-stress correction, section, safety factors"
+    )
+    traffic: TrainTrafficSpec | None = Field(None, description="Trains a day, for the life in years")
     passages_per_train: WholeInt = Field(
         1, ge=1, le=16, description="Histories like this one per train (only with traffic, to count passages a year)"
     )
@@ -1077,7 +1094,10 @@ class FatigueResponse(BaseModel):
     miner: str = Field(description="Miner variant below the knee: original, elementary, haibach or custom")
     mean_stress: str = Field(description="Mean-stress correction applied")
     residue: str = Field(description="How the rainflow residue was treated")
-    critical_fibre: str = Field(description="Where the stress was taken (axial, or the fibre of largest bending)")
+    critical_fibre: Literal["force", "axial", "axial+bending", "axial-bending", "given"] = Field(
+        description="Where the damage was taken: force (a load-based curve), axial (stress from the force), "
+        "axial+bending / axial-bending (the more damaged fibre with the end moment), given (counted cycles)"
+    )
     damage_per_passage: float = Field(description="Miner damage of the history or cycles (one passage)")
     passages_to_failure: float | None = Field(
         description="Passages to D = 1 / safety_factor_life; null = infinite life"
@@ -1125,8 +1145,8 @@ class LineVariantSpec(LineSpec):
     model_config = ConfigDict(json_schema_extra=None)
 
     preset: Literal["en50318-2002"] | None = Field(None, description="Ignored: a variant starts from the study's line")
-    messenger: WirePatch | None = None  # type: ignore[assignment]
-    contact: WirePatch | None = None  # type: ignore[assignment]
+    messenger: WirePatch | None = Field(None, description="What changes of the messenger")  # type: ignore[assignment]
+    contact: WirePatch | None = Field(None, description="What changes of the contact wire")  # type: ignore[assignment]
 
 
 class StudyVariant(Strict):
@@ -1164,15 +1184,21 @@ class StudyRequest(Strict):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [EXAMPLE_STUDY]})
 
-    line: LineSpec = Field(default_factory=LineSpec)
-    train: StudyTrainSpec = Field(default_factory=StudyTrainSpec)
+    line: LineSpec = Field(default_factory=LineSpec, description="The base line (default: the EN 50318 preset)")
+    train: StudyTrainSpec = Field(
+        default_factory=StudyTrainSpec, description="The train run at each speed (its pantographs)"
+    )
     speeds_kmh: Annotated[list[Annotated[float, Field(ge=MIN_SPEED_KMH, le=500)]], AfterValidator(_distinct)] = Field(
         min_length=1, max_length=16, description="Train speeds to study [km/h], each once"
     )
     variants: list[StudyVariant] | None = Field(None, max_length=8, description="Line variants besides the base")
-    traffic: TrainTrafficSpec
-    fatigue: FatigueSpec = Field(default_factory=FatigueSpec)
-    options: OptionsSpec = Field(default_factory=OptionsSpec)
+    traffic: TrainTrafficSpec = Field(description="Trains a day of the one train type")
+    fatigue: FatigueSpec = Field(
+        default_factory=FatigueSpec, description="S-N curve, mean-stress correction, safety factors"
+    )
+    options: OptionsSpec = Field(
+        default_factory=OptionsSpec, description="Ensemble, droppers, spans, filter and numerical options"
+    )
 
 
 class StudyCase(BaseModel):
@@ -1350,9 +1376,11 @@ class SimulationRequest(Strict):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [EXAMPLE_SIMULATION]})
 
-    line: LineSpec = Field(default_factory=LineSpec)
-    train: SimulationTrainSpec
-    options: SimulationOptions = Field(default_factory=SimulationOptions)
+    line: LineSpec = Field(default_factory=LineSpec, description="The catenary (default: the EN 50318 preset)")
+    train: SimulationTrainSpec = Field(description="The train: its speed and raised pantographs")
+    options: SimulationOptions = Field(
+        default_factory=SimulationOptions, description="Settings, sections, filter, start and histories to keep"
+    )
 
 
 class SectionStatisticsOut(ContactForceStatistics):
@@ -1426,3 +1454,32 @@ class SimulationHistories(BaseModel):
     )
     supports: list[SupportOut] = Field(description="The supports (columns of support-uplift)")
     droppers: list[DropperOut] = Field(description="The droppers (columns of dropper-force and clamp-motion)")
+
+
+# --- /health, /ready -------------------------------------------------------------------------
+
+
+class HealthOut(BaseModel):
+    """Liveness: the process answers, with its queue."""
+
+    status: Literal["ok"] = Field(description="Always ok when the process answers")
+    version: str = Field(description="The service's version")
+    workers: int = Field(description="Job worker processes of this server")
+    queued: int = Field(description="Jobs waiting for a worker")
+    running: int = Field(description="Jobs running now")
+
+
+class ReadyCheck(BaseModel):
+    ok: bool = Field(description="Whether this part can do its work")
+    reason: str | None = Field(None, description="Why not, when ok is false")
+    workers: int | None = Field(None, description="The pool's workers, or the Dask workers connected")
+    address: str | None = Field(None, description="The Dask scheduler's address")
+
+
+class ReadyOut(BaseModel):
+    """Readiness: each part a job needs, and whether it can do its work (200 ready, 503 not)."""
+
+    status: Literal["ready", "not ready"] = Field(description="ready when every check is ok")
+    store: ReadyCheck = Field(description="The job store: read and written")
+    pool: ReadyCheck = Field(description="The job runner and its worker pool")
+    dask: ReadyCheck | None = Field(None, description="With DROPPERLIFE_DASK_SCHEDULER: the scheduler and its workers")

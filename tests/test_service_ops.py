@@ -180,7 +180,7 @@ def test_the_openapi_document_is_complete(tmp_path: Path) -> None:
                 responses = op["responses"]
                 errors = {code for code in responses if code >= "400"}
                 assert ("500" in errors and "422" in errors) or (not op.get("parameters") and "requestBody" not in op)
-                for code in errors - {"503"}:
+                for code in errors - ({"503"} if path == "/ready" else set()):  # /ready's 503: its checks
                     assert responses[code]["content"]["application/json"]["schema"] == error, (path, code)
                     assert responses[code]["description"], (path, code)
                 if "{job_id}" in path:
@@ -205,9 +205,32 @@ def test_the_openapi_document_is_complete(tmp_path: Path) -> None:
             if not schema.get("description")
         ]
         assert not bare, bare
-        plot = next(p for p in spec["paths"]["/v1/assessments/{job_id}/plots/{name}.png"]["get"]["parameters"])
+        # the requests' fields too, the path parameters, and no type that nothing uses
+        bare = [
+            (n, prop)
+            for n, c in components.items()
+            for prop, v in c.get("properties", {}).items()
+            if "description" not in v
+        ]
+        assert not bare, bare
+        for path, item in spec["paths"].items():
+            for op in item.values():
+                for parameter in op.get("parameters", []):
+                    assert parameter.get("description"), (path, parameter["name"])
+        assert "HTTPValidationError" not in components and "ValidationError" not in components
+        # what a client needs of caching, retries and the store's state
+        status = spec["paths"]["/v1/assessments/{job_id}"]["get"]["responses"]
+        assert "304" in status and {"ETag", "Cache-Control"} <= set(status["200"]["headers"])
+        csv = spec["paths"]["/v1/assessments/{job_id}/droppers.csv"]["get"]["responses"]["200"]["headers"]
+        assert "Content-Disposition" in csv
+        submit = spec["paths"]["/v1/assessments"]["post"]["responses"]
+        assert "Location" in submit["202"]["headers"] and "Retry-After" in submit["429"]["headers"]
+        assert "Retry-After" in submit["503"]["headers"]
+        assert "404" not in spec["paths"]["/v1/presets/{kind}"]["get"]["responses"]  # an unknown kind is 422
+        assert "503" not in spec["paths"]["/v1/fatigue"]["post"]["responses"]  # it uses no store
+        ready = spec["paths"]["/ready"]["get"]["responses"]["503"]["content"]["application/json"]["schema"]
+        assert ready == {"$ref": "#/components/schemas/ReadyOut"}
         kinds = spec["paths"]["/v1/presets/{kind}"]["get"]["parameters"][0]
-        assert plot["name"] == "job_id" or True
         names = {
             p["name"]: p["schema"]
             for p in spec["paths"]["/v1/assessments/{job_id}/plots/{name}.png"]["get"]["parameters"]

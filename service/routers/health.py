@@ -10,11 +10,12 @@ from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from .. import __version__
 from ..deps import RunnerDep, SettingsDep, StoreDep
+from ..schemas import HealthOut, ReadyOut
 
 router = APIRouter(tags=["health"])
 
 
-@router.get("/health", operation_id="health", summary="Liveness and queue state")
+@router.get("/health", operation_id="health", summary="Liveness and queue state", response_model=HealthOut)
 def health(store: StoreDep, runner: RunnerDep) -> dict[str, object]:
     return {
         "status": "ok",
@@ -40,7 +41,8 @@ def dask_workers(address: str, timeout_s: float) -> int:
     "/ready",
     operation_id="ready",
     summary="Readiness: the job store, the worker pool and, when configured, Dask with its workers",
-    responses={503: {"description": "Not ready: the checks say which part is not"}},
+    response_model=ReadyOut,
+    responses={503: {"description": "Not ready: the checks say which part is not", "model": ReadyOut}},
 )
 def ready(store: StoreDep, runner: RunnerDep, settings: SettingsDep) -> Any:
     checks: dict[str, dict[str, Any]] = {}
