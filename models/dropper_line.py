@@ -184,11 +184,16 @@ def multibody_steps(result: DropperResult, catenary: CatenaryResult, k: int) -> 
 
 
 def infer_dropper_stiffness_n_m(catenary: CatenaryResult) -> float:
-    """The FEM's dropper stiffness: static force over static stretch (median over droppers)."""
+    """The FEM's dropper stiffness: force over stretch at the first step, both of that one state
+    (median over the taut droppers). Not the static force of the line without the train: with
+    the pantographs on the wire from the start (``pantograph_start="all_on_wire"``) the first
+    step's stretch is already theirs, and the ratio of the two states was off by up to 17 % on a
+    short line."""
     stretch = catenary.mw_height_m[:, 0] - catenary.cw_height_m[:, 0] - catenary.dropper_length_m
-    ok = stretch > 0
-    require(bool(np.any(ok)), "catenary", "no dropper is stretched in the static state")
-    return float(np.median(catenary.dropper_static_force_n[ok] / stretch[ok]))
+    force = np.array([catenary.dropper_force_n.row(i, 0, 1)[0] for i in range(len(catenary.dropper_force_n))])
+    ok = (stretch > 0) & (force > 0)
+    require(bool(np.any(ok)), "catenary", "no dropper is stretched at the first step")
+    return float(np.median(force[ok] / stretch[ok]))
 
 
 def clamp_compliance(line: Line, catenary: CatenaryResult, droppers: Sequence[int] | IntArray) -> ClampCompliance:

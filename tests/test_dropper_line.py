@@ -19,8 +19,10 @@ from models.dropper_line import (
     plot_comparison,
     simulate_line,
 )
+from models.dynamics import SimulationSettings, simulate
 from models.en50318 import run_reference
-from models.presets import EN50318_LINE
+from models.pantograph import Train
+from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
 
 pytestmark = pytest.mark.slow
 
@@ -41,7 +43,7 @@ def line_run(catenary):
 
 
 def test_fem_stiffness_and_windows(catenary) -> None:
-    assert infer_dropper_stiffness_n_m(catenary) == pytest.approx(EN50318_LINE.dropper_stiffness_n_m, rel=1e-6)
+    assert infer_dropper_stiffness_n_m(catenary) == pytest.approx(EN50318_LINE.dropper_stiffness_n_m, rel=1e-12)
     window = LineWindow()
     start, end = dropper_windows(catenary, np.arange(90), window)
     # every FEM slack sample lies inside its dropper's window, with the lead before and the
@@ -233,3 +235,12 @@ def test_clamps_from_another_line_than_the_catenary_runs_on_are_refused(catenary
     )
     with pytest.raises(ValueError, match=r"^clamps"):
         simulate_line(catenary, [4], clamps=moved)
+
+
+def test_the_stiffness_is_the_fems_with_the_pantograph_on_the_wire_from_the_start() -> None:
+    """Force and stretch of one state: with the pantograph pushing at t = 0 the static force of
+    the line without it over the first step's stretch was 17 % off on this short line."""
+    line = dataclasses.replace(EN50318_LINE, n_spans=1, dropper_positions_m=(20.0, 40.0))
+    settings = SimulationSettings(pantograph_start="all_on_wire", run_from_m=30.0)
+    cat = simulate(line, Train.single(300 / 3.6, EN50318_PANTOGRAPH), settings)
+    assert infer_dropper_stiffness_n_m(cat) == pytest.approx(line.dropper_stiffness_n_m, rel=1e-9)
