@@ -127,6 +127,13 @@ class TrainType:
         require(isinstance(self.train, Train), "train", "must be a Train")
         require_positive(self.trains_per_day, "trains_per_day")
         require_at_most(self.trains_per_day, MAX_TRAINS_PER_DAY, "trains_per_day", "one train a second")
+        given = self.speed_sigma_m_s
+        number = isinstance(given, int | float | np.integer | np.floating) and not isinstance(given, bool)
+        require(
+            given is None or number,
+            "speed_sigma_m_s",
+            f"must be None (the default scatter) or a speed [m/s], got {given!r}",
+        )
         sigma = self.speed_scatter_m_s
         require_non_negative(sigma, "speed_sigma_m_s")
         require(
@@ -216,7 +223,18 @@ class InService:
 
     def __post_init__(self) -> None:
         require_non_negative(self.years, "years")
-        object.__setattr__(self, "consumed_damage", tuple((str(k), float(v)) for k, v in self.consumed_damage))
+        pairs = []
+        for i, pair in enumerate(self.consumed_damage):
+            ok = isinstance(pair, tuple | list) and len(pair) == 2 and isinstance(pair[0], str)
+            require(ok, f"consumed_damage[{i}]", f"must be a (dropper id, damage) pair, got {pair!r}")
+            value = pair[1]
+            require(
+                isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool),
+                f"consumed_damage[{i}]",
+                f"the damage must be a number, got {value!r}",
+            )
+            pairs.append((pair[0], float(value)))
+        object.__setattr__(self, "consumed_damage", tuple(pairs))
         for i, (_, v) in enumerate(self.consumed_damage):
             require(math.isfinite(v) and v >= 0, f"consumed_damage[{i}]", f"must be finite and >= 0, got {v!r}")
         if self.reference_year is not None:
@@ -306,6 +324,26 @@ class Assessment:
                     f"needs trains slower than the wires' waves ({c:.1f} m/s); train type {i} ({t.name!r}) runs at "
                     f"{t.train.speed_m_s:g} m/s",
                 )
+                for m in range(self.ensemble.members):  # the draws are known now: none may fail later
+                    v = member_draws(self, i, m).train.speed_m_s
+                    require(
+                        v < c,
+                        "stepping_window",
+                        f"needs trains slower than the wires' waves ({c:.1f} m/s); member {m} of train type {i} "
+                        f"({t.name!r}) draws {v:g} m/s (its timetable speed and speed scatter): lower the scatter, or "
+                        "run without the window",
+                    )
+        elif self.line.stitch_wire is not None:
+            for name in ("window_behind_m", "window_ahead_m"):
+                require(
+                    getattr(self.settings, name) is None,
+                    f"settings.{name}",
+                    "not available on a line with stitch wires (the window's edges cut the two main wires only)",
+                )
+        try:
+            self.settings.run_window_m(self.line)  # run_from_m / run_to_m on the modelled wire
+        except ValueError as exc:
+            raise ValueError(f"settings.{exc}") from None
         self._check_selection()
         if self.in_service is not None and self.in_service.consumed_damage:
             all_ids = line_dropper_ids(self.line)

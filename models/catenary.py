@@ -15,7 +15,9 @@ hinged arm adds only its mass (plus its vertical spring, if any) to the dynamic 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +26,8 @@ import scipy.sparse.linalg as spla
 
 from .fe import CW, MW, SW, Assembled, FloatArray, IntArray, Mesh, assemble, build_mesh
 from .line import Line, require_positive
+
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True)
@@ -285,7 +289,24 @@ def build_model(line: Line, element_length_m: float = 0.5) -> CatenaryModel:
         static=StaticState(np.zeros(n), design.force_n, np.zeros(design.force_n.size, bool), 0.0, 0),
     )
     static = solve_static(partial, partial.constant_force_n)
-    return CatenaryModel(**{**partial.__dict__, "static": static})
+    return read_only(CatenaryModel(**{**partial.__dict__, "static": static}))
+
+
+def read_only(obj: _T) -> _T:
+    """``obj`` with every array in it (its dataclass fields', nested, and its sparse matrices')
+    made read-only: a model is shared (``models.dynamics.cached_model``: every run on the same
+    line uses it), so a caller writing into it would change every later run."""
+    if isinstance(obj, np.ndarray):
+        obj.setflags(write=False)
+    elif sp.issparse(obj):
+        for name in ("data", "indices", "indptr"):
+            part = getattr(obj, name, None)
+            if isinstance(part, np.ndarray):
+                part.setflags(write=False)
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for f in dataclasses.fields(obj):
+            read_only(getattr(obj, f.name))
+    return obj
 
 
 def solve_static(model: CatenaryModel, force_free: FloatArray, max_iterations: int = 50) -> StaticState:

@@ -11,12 +11,12 @@ at its static bowed shape. Then m_c1 and m_c2 are released. The virtual sensor f
 internal force between m_s1 and m_s2: F_sensor = F_k1 - m_s1 (g + a).
 
 Damping of the rig's springs is not given by the paper. Viscous dampers in parallel with k1 and
-k2 are parameters (damping ratios of each spring's own mode); the default (5 %) and what
-happens without them are in docs/dropper.md.
+k2 are parameters (damping ratios of each spring's own mode); the default (0.3 of critical) and
+what happens without them are in docs/dropper.md.
 
 Command::
 
-    python -m models.dropper_rig --out DIR [--duration 3] [--k1-damping 0.05] [--k2-damping 0.05]
+    python -m models.dropper_rig --out DIR [--duration 3] [--k1-damping 0.3] [--k2-damping 0.3]
 """
 
 from __future__ import annotations

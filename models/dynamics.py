@@ -126,6 +126,11 @@ class SimulationSettings:
         require_positive(self.element_length_m, "element_length_m")
         require_positive(self.contact_stiffness_n_m, "contact_stiffness_n_m")
         require(
+            isinstance(self.skip_quiet_wire, bool | np.bool_),
+            "skip_quiet_wire",
+            f"must be True or False, got {self.skip_quiet_wire!r}",
+        )
+        require(
             self.pantograph_start in ("enter_at_run_from", "all_on_wire"),
             "pantograph_start",
             f"must be 'enter_at_run_from' or 'all_on_wire', got {self.pantograph_start!r}",
@@ -160,6 +165,14 @@ class SimulationSettings:
         return starts
 
     def run_window_m(self, line: Line) -> tuple[float, float]:
+        for name in ("run_from_m", "run_to_m"):
+            value = getattr(self, name)
+            require(
+                value is None
+                or (isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)),
+                name,
+                f"must be None or a position [m], got {value!r}",
+            )
         start = 0.0 if self.run_from_m is None else float(self.run_from_m)
         end = line.length_m if self.run_to_m is None else float(self.run_to_m)
         lo, hi = line.model_extent_m
@@ -276,7 +289,18 @@ def simulate(
     ``progress(fraction)`` is called now and then during the time stepping (it may raise to
     abort the run).
     """
-    settings = settings or SimulationSettings()
+    settings = SimulationSettings() if settings is None else settings
+    require(
+        isinstance(line_or_model, Line | CatenaryModel),
+        "line",
+        f"must be a Line (or a CatenaryModel built from one), got {type(line_or_model).__name__}",
+    )
+    require(isinstance(train, Train), "train", f"must be a Train, got {type(train).__name__}")
+    require(
+        isinstance(settings, SimulationSettings),
+        "settings",
+        f"must be a SimulationSettings or None, got {type(settings).__name__}",
+    )
     t0 = time.perf_counter()
     if isinstance(line_or_model, CatenaryModel):
         model = line_or_model

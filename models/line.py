@@ -278,6 +278,19 @@ class Line:
         require_at_most(self.n_spans, MAX_SPANS, "n_spans", "beyond any one model of a line")
         require_positive(self.span_length_m, "span_length_m")
         require_at_most(self.span_length_m, MAX_SPAN_LENGTH_M, "span_length_m")
+        for name, kind in (("messenger", Wire), ("contact", Wire), ("steady_arm", SteadyArm)):
+            value = getattr(self, name)
+            require(isinstance(value, kind), name, f"must be a {kind.__name__}, got {value!r}")
+        require(
+            self.stitch_wire is None or isinstance(self.stitch_wire, StitchWire),
+            "stitch_wire",
+            f"must be a StitchWire or None, got {self.stitch_wire!r}",
+        )
+        require(
+            isinstance(self.dropper_positions_m, tuple | list | np.ndarray),
+            "dropper_positions_m",
+            f"must be a sequence of positions [m], got {self.dropper_positions_m!r}",
+        )
         positions = check_dropper_layout(self.span_length_m, tuple(self.dropper_positions_m), "dropper_positions_m")
         object.__setattr__(self, "dropper_positions_m", positions)
         require_positive(self.system_height_m, "system_height_m")

@@ -83,6 +83,18 @@ def test_the_window_is_refused_on_a_stitched_line_and_for_a_train_faster_than_th
     with pytest.raises(ValueError, match=r"^stepping_window: needs trains slower than the wires' waves"):
         dataclasses.replace(_assessment(4, True), traffic=(fast,))
     dataclasses.replace(_assessment(4, False), traffic=(fast,))  # without the window: the model's own limits
+    # a timetable speed below c whose members' drawn speeds reach it: refused now, not in member k
+    close = TrainType("close", Train.single(0.99 * c, EN50318_PANTOGRAPH), 10.0, speed_sigma_m_s=0.05 * c)
+    with pytest.raises(ValueError, match=r"^stepping_window: .* member \d+ of train type 0 \('close'\) draws"):
+        dataclasses.replace(_assessment(4, True), traffic=(close,), ensemble=Ensemble(members=32))
+
+
+def test_settings_a_stitched_line_or_the_line_cannot_take_are_refused_at_once() -> None:
+    _, stitched = comparison_lines(4)
+    with pytest.raises(ValueError, match=r"^settings.window_behind_m: not available on a line with stitch wires"):
+        dataclasses.replace(_assessment(4, False), line=stitched, settings=SimulationSettings(window_behind_m=100.0))
+    with pytest.raises(ValueError, match=r"^settings.run_from_m: must lie on the modelled wire"):
+        dataclasses.replace(_assessment(4, False), settings=SimulationSettings(run_from_m=1e4))
 
 
 def test_the_option_reaches_the_assessment_and_a_stitched_line_is_422_under_it() -> None:

@@ -51,6 +51,12 @@ def test_wire(kwargs: dict[str, float], field: str) -> None:
         ({"end_condition": "free"}, "end_condition"),
         ({"rayleigh_alpha_1_s": -1.0}, "rayleigh_alpha_1_s"),
         ({"rayleigh_beta_s": -1e-4}, "rayleigh_beta_s"),
+        # types: named, not an AttributeError deep in the model
+        ({"messenger": None}, "^messenger: must be a Wire"),
+        ({"contact": (20000.0, 1.35, 195.0)}, "^contact: must be a Wire"),
+        ({"steady_arm": None}, "^steady_arm: must be a SteadyArm"),
+        ({"dropper_positions_m": 4.5}, "^dropper_positions_m: must be a sequence"),
+        ({"stitch_wire": "yes"}, "^stitch_wire: must be a StitchWire"),
     ],
 )
 def test_line(changes: dict[str, Any], field: str | None) -> None:
@@ -151,3 +157,30 @@ def test_line_presag_profile_is_parabolic_within_each_span() -> None:
     assert line.presag_profile_m(90.0) == pytest.approx(-0.06)
     assert line.presag_profile_m(60.0) == pytest.approx(0.0)
     assert line.presag_profile_m(15.0) == pytest.approx(-0.045)
+
+
+def test_the_python_api_names_a_wrong_type_or_value() -> None:
+    """Entry points a user calls: a ValueError naming the argument, not an AttributeError, and no
+    string or bool silently taken for a number."""
+    from models.assessment import InService, TrainType
+    from models.dynamics import SimulationSettings, simulate
+
+    train = Train.single(300 / 3.6, EN50318_PANTOGRAPH)
+    with pytest.raises(ValueError, match=r"^line: must be a Line"):
+        simulate("x", train)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^train: must be a Train"):
+        simulate(EN50318_LINE, EN50318_PANTOGRAPH)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^settings: must be a SimulationSettings"):
+        simulate(EN50318_LINE, train, "fast")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^run_from_m: must be None or a position"):
+        SimulationSettings(run_from_m="10").run_window_m(EN50318_LINE)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^run_to_m: must be None or a position"):
+        SimulationSettings(run_to_m=True).run_window_m(EN50318_LINE)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^skip_quiet_wire: must be True or False"):
+        SimulationSettings(skip_quiet_wire="no")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^speed_sigma_m_s: must be None"):
+        TrainType("t", train, 10.0, speed_sigma_m_s="1")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^consumed_damage\[0\]: the damage must be a number"):
+        InService(years=1.0, consumed_damage=(("2-1", "x"),))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^consumed_damage\[0\]: must be a \(dropper id, damage\) pair"):
+        InService(years=1.0, consumed_damage=({"2-1": 0.1},))  # type: ignore[arg-type]
