@@ -4,7 +4,8 @@ Request counts and latencies are recorded by :class:`service.middleware.RequestC
 route template (``/v1/assessments/{job_id}``, not the id: bounded cardinality). Job figures are
 read from the job store at scrape time, so they are right whichever process ran the jobs and
 survive restarts: jobs by kind and state, the queue length, and the wall time of each stage of
-the succeeded jobs (a summary: count and sum).
+every job that succeeded (a summary: count and sum, running totals kept in the store, so a purge
+never takes them back and they only grow, as Prometheus expects of them).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ class JobCollector(Collector):
         yield queue
         durations = SummaryMetricFamily(
             "dropperlife_stage_duration_seconds",
-            "Wall time of each stage of the succeeded jobs",
+            "Wall time of each stage of every job that succeeded (running totals, kept through purges)",
             labels=["kind", "stage"],
         )
         for (kind, stage), (count, total) in sorted(stages.items()):

@@ -43,7 +43,20 @@ CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status, created_at);
 CREATE INDEX IF NOT EXISTS jobs_kind ON jobs (kind, created_at, id);
 CREATE TABLE IF NOT EXISTS purged_attempts (id TEXT PRIMARY KEY, attempt INTEGER NOT NULL);
 CREATE TABLE IF NOT EXISTS write_probe (id INTEGER PRIMARY KEY);
+CREATE TABLE IF NOT EXISTS stage_totals (
+    kind TEXT NOT NULL,
+    stage TEXT NOT NULL,
+    count INTEGER NOT NULL,
+    seconds REAL NOT NULL,
+    PRIMARY KEY (kind, stage)
+);
 """
+
+ADD_STAGES = (
+    "INSERT INTO stage_totals (kind, stage, count, seconds) VALUES (?, ?, 1, ?) "
+    "ON CONFLICT (kind, stage) DO UPDATE SET count = count + 1, seconds = seconds + excluded.seconds"
+)
+"""A succeeded job's stage times added to the running totals (which a purge leaves alone)."""
 
 ACTIVE = ("queued", "running")
 
@@ -108,7 +121,12 @@ class JobStore:
         self.results_dir.mkdir(exist_ok=True)
         with self._connect() as con:
             con.execute("PRAGMA journal_mode=WAL")
+            had_totals = con.execute("SELECT 1 FROM sqlite_master WHERE name = 'stage_totals'").fetchone()
             con.executescript(SCHEMA)
+            if not had_totals:  # a database made before the totals: start them from its succeeded jobs
+                for r in con.execute("SELECT kind, timings_json FROM jobs WHERE status = 'succeeded'").fetchall():
+                    for stage, seconds in json.loads(r["timings_json"] or "{}").items():
+                        con.execute(ADD_STAGES, (r["kind"], stage, float(seconds)))
             columns = {r[1] for r in con.execute("PRAGMA table_info(jobs)")}
             if "owner" not in columns:  # a database made before jobs had owners
                 con.execute("ALTER TABLE jobs ADD COLUMN owner TEXT")
@@ -235,8 +253,10 @@ class JobStore:
         error: str | None = None,
         timings: dict[str, float] | None = None,
     ) -> bool:
-        """running -> succeeded/failed/cancelled for this attempt; False if superseded."""
+        """running -> succeeded/failed/cancelled for this attempt; False if superseded. A job that
+        succeeds adds its stage times to the running totals of the metrics."""
         with self._connect() as con:
+            con.execute("BEGIN IMMEDIATE")
             cur = con.execute(
                 "UPDATE jobs SET status=?, finished_at=?, summary_json=?, error=?, "
                 "timings_json=COALESCE(?, timings_json), "
@@ -253,7 +273,13 @@ class JobStore:
                     attempt,
                 ),
             )
-            return cur.rowcount == 1
+            done = cur.rowcount == 1
+            if done and status == "succeeded":
+                row = con.execute("SELECT kind, timings_json FROM jobs WHERE id = ?", (job_id,)).fetchone()
+                for stage, seconds in json.loads(row["timings_json"] or "{}").items():
+                    con.execute(ADD_STAGES, (row["kind"], stage, float(seconds)))
+            con.execute("COMMIT")
+            return done
 
     def cancel(self, job_id: str) -> JobRecord | None:
         """Cancel a queued or running job (a running worker stops at its next progress report)."""
@@ -302,18 +328,18 @@ class JobStore:
         return [JobRecord.from_row(r) for r in rows]
 
     def statistics(self) -> tuple[dict[tuple[str, str], int], dict[tuple[str, str], tuple[int, float]]]:
-        """Jobs by (kind, status), and (count, total seconds) of each (kind, stage) of the
-        succeeded jobs (for the metrics)."""
+        """Jobs by (kind, status), and (count, total seconds) of each (kind, stage) over every job
+        that ever succeeded here (running totals: a purge does not take them back, so the metrics'
+        summary never goes down)."""
         with self._connect() as con:
             counts = {
                 (r["kind"], r["status"]): int(r["n"])
                 for r in con.execute("SELECT kind, status, COUNT(*) AS n FROM jobs GROUP BY kind, status")
             }
-            stages: dict[tuple[str, str], tuple[int, float]] = {}
-            for r in con.execute("SELECT kind, timings_json FROM jobs WHERE status = 'succeeded'"):
-                for stage, seconds in json.loads(r["timings_json"] or "{}").items():
-                    n, total = stages.get((r["kind"], stage), (0, 0.0))
-                    stages[(r["kind"], stage)] = (n + 1, total + float(seconds))
+            stages = {
+                (r["kind"], r["stage"]): (int(r["count"]), float(r["seconds"]))
+                for r in con.execute("SELECT kind, stage, count, seconds FROM stage_totals")
+            }
         return counts, stages
 
     def ping(self) -> None:

@@ -390,3 +390,22 @@ def test_a_job_whose_pool_breaks_again_and_again_fails_instead_of_cycling(tmp_pa
     assert record.error is not None and "broke 3 times in a row" in record.error
     if runner._pool is not None:
         runner._pool.shutdown()
+
+
+def test_the_stage_durations_only_grow_a_purge_does_not_take_them_back(tmp_path: Path) -> None:
+    """Prometheus reads a summary's count and sum as counters: a drop would be a reset."""
+    with TestClient(create_app(Settings(data_dir=tmp_path), start_runner=False)) as c:
+        store: JobStore = c.app.state.store  # type: ignore[attr-defined]
+        job = c.post("/v1/assessments", json={"train": {"speed_kmh": 250}, "traffic": {"trains_per_day": 1}}).json()
+        attempt = store.claim(job["id"])
+        assert attempt is not None
+        assert store.finish(job["id"], attempt, "succeeded", timings={"members": 2.5})
+        stage = (("kind", "assessment"), ("stage", "members"))
+        before = samples(c.get("/metrics").text)
+        assert before[("dropperlife_stage_duration_seconds_count", stage)] == 1
+        assert c.delete(f"/v1/assessments/{job['id']}?purge=true").status_code == 204
+        after = samples(c.get("/metrics").text)
+        assert after[("dropperlife_stage_duration_seconds_count", stage)] == 1
+        assert after[("dropperlife_stage_duration_seconds_sum", stage)] == 2.5
+        assert not store.finish(job["id"], attempt, "succeeded", timings={"members": 9.0})  # gone: no double count
+        assert samples(c.get("/metrics").text)[("dropperlife_stage_duration_seconds_count", stage)] == 1
