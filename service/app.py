@@ -72,6 +72,7 @@ ERROR_TYPES = {
     409: "conflict",
     413: "limit_exceeded",
     415: "unsupported_media_type",
+    422: "value_error",
     429: "queue_full",
 }
 

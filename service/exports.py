@@ -65,15 +65,15 @@ def histories_csv(arrays: Mapping[str, npt.NDArray[Any]], j: int) -> str:
 
 
 def cycles_csv(arrays: Mapping[str, npt.NDArray[Any]], j: int, unit: str) -> str:
-    """Dropper ``j``'s rainflow cycles at its critical end, in the curve's amplitude ``unit``."""
+    """Dropper ``j``'s rainflow cycles in the representative passage, at that passage's more
+    damaged end (the ``end`` column: it may differ from the ensemble's critical end, the table's),
+    in the curve's amplitude ``unit``."""
     lo, hi = int(arrays["cycle_offsets"][j]), int(arrays["cycle_offsets"][j + 1])
     suffix = {"N": "n", "MPa": "mpa"}.get(unit, unit.lower())
-    columns = {
-        f"range_{suffix}": arrays["cycle_ranges"][lo:hi],
-        f"mean_{suffix}": arrays["cycle_means"][lo:hi],
-        "count": arrays["cycle_counts"][lo:hi],
-    }
-    return to_csv(list(columns), zip(*(np.asarray(c, dtype=float).tolist() for c in columns.values()), strict=True))
+    names = ("cycle_ranges", "cycle_means", "cycle_counts")
+    numbers = [np.asarray(arrays[name][lo:hi], dtype=float).tolist() for name in names]
+    end = str(arrays["critical_end"][j])
+    return to_csv(["end", f"range_{suffix}", f"mean_{suffix}", "count"], zip([end] * (hi - lo), *numbers, strict=True))
 
 
 def _values(column: npt.NDArray[Any]) -> list[float | None]:

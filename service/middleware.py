@@ -256,7 +256,8 @@ def _is_json(content_type: str) -> bool:
 
 
 class JsonRoute(APIRoute):
-    """A route whose JSON body must say so (else 415) and must not repeat a key (else 422).
+    """A route whose JSON body must say so (else 415) and must not repeat a key (else 422); with
+    API keys, its key is checked (401 / 403) before the body is read.
 
     The body is read (within the app's size limit) and parsed here once; FastAPI then uses the
     parsed value Starlette caches on the request.
@@ -268,6 +269,13 @@ class JsonRoute(APIRoute):
             return handler
 
         async def strict_json(request: Request) -> Response:
+            settings = getattr(request.app.state, "settings", None)
+            if settings is not None and (settings.api_keys or settings.admin_keys):
+                from .security import identify
+
+                # every route with a body submits or computes work: its key is checked before the
+                # body is read (a caller without one gets 401, not a 422 about a body never used)
+                identify(settings, request.headers.get("x-api-key"))
             body = await request.body()
             if body:
                 content_type = request.headers.get("content-type", "")

@@ -986,7 +986,8 @@ class DropperDetail(BaseModel):
     position_m: float = Field(description="Position along the line from its first support [m]")
     life: DropperRow = Field(description="The ensemble's figures of this dropper (as in the table)")
     member_damage_per_passage: dict[str, list[float]] = Field(
-        description="Each member's damage per passage at the critical end, per train type"
+        description="Each member's damage per passage at the ensemble's critical end (life.critical_end), per "
+        "train type"
     )
     passage: str = Field(description="Which member the histories below are (one passage, not the expectation)")
     time_s: list[float] = Field(description="Time of the multibody histories [s]")
@@ -996,8 +997,11 @@ class DropperDetail(BaseModel):
     bottom_moment_nm: list[float] = Field(description="Bending moment at the contact-wire fitting [N m]")
     fem_time_s: list[float] = Field(description="Time of the finite-element dropper force [s]")
     fem_force_n: list[float] = Field(description="Dropper force of the finite-element model [N]")
-    cycles: dict[str, list[float]] = Field(description="Rainflow cycles of the critical end: ranges, means, counts")
-    damage_per_passage: float = Field(description="This passage's damage at its critical end")
+    cycles: dict[str, list[float]] = Field(
+        description="Rainflow cycles of this passage at its more damaged end (critical_end below, which may differ "
+        "from the ensemble's life.critical_end): ranges, means, counts"
+    )
+    damage_per_passage: float = Field(description="This passage's damage at its more damaged end (critical_end)")
     critical_end: str = Field(description="top or bottom: the fitting with the larger damage in this passage")
 
 

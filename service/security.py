@@ -12,6 +12,7 @@ and never logged (only their names are stored).
 from __future__ import annotations
 
 import hmac
+import re
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -32,12 +33,23 @@ class Caller:
     admin: bool = False
 
 
+KEY_NAME = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+"""What the part before an entry's first ``=`` must be for the entry to be ``name=secret``."""
+
+
 def named_keys(entries: list[str], prefix: str = "key") -> list[tuple[str, str]]:
-    """(name, secret) of each ``name=secret`` or bare ``secret`` entry."""
+    """(name, secret) of each ``name=secret`` or bare ``secret`` entry. An entry is
+    ``name=secret`` when the part before its first ``=`` is a plain name and the part after it
+    is more than ``=`` padding; otherwise it is a bare secret (a base64 key ends in ``=``
+    padding: ``Zm9vYmFy==`` is one secret, not the name ``Zm9vYmFy`` with the secret ``=``)."""
     out = []
     for i, entry in enumerate(entries, start=1):
-        name, sep, secret = entry.partition("=")
-        out.append((name.strip(), secret.strip()) if sep else (f"{prefix}-{i}", entry.strip()))
+        text = entry.strip()
+        name, sep, secret = text.partition("=")
+        if sep and KEY_NAME.fullmatch(name.strip()) and secret.strip().strip("="):
+            out.append((name.strip(), secret.strip()))
+        else:
+            out.append((f"{prefix}-{i}", text))
     return out
 
 

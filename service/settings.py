@@ -7,7 +7,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 
@@ -42,7 +42,10 @@ def _usable_cpus() -> int:
 class Settings(BaseSettings):
     """Embedded defaults need no setup: a local process pool and SQLite under ``data_dir``."""
 
-    model_config = SettingsConfigDict(env_prefix="DROPPERLIFE_", env_file=None, extra="ignore")
+    # an error never shows the value it refuses: a key list's secrets would reach the log
+    model_config = SettingsConfigDict(
+        env_prefix="DROPPERLIFE_", env_file=None, extra="ignore", hide_input_in_errors=True
+    )
 
     data_dir: Path = Field(Path("data"), description="Job database and result files")
     host: str = Field("127.0.0.1", description="Address the server listens on")
@@ -92,12 +95,31 @@ class Settings(BaseSettings):
     def _split_keys(cls, value: Any) -> Any:
         if isinstance(value, str):
             text = value.strip()
+            if text.startswith("{"):
+                raise ValueError("give name=secret entries, comma-separated, or a JSON list of them, not an object")
             if text.startswith("["):
                 import json
 
-                return json.loads(text)
+                try:
+                    return json.loads(text)
+                except json.JSONDecodeError as exc:  # without the text: it holds the secrets
+                    raise ValueError(f"not a JSON list of keys (position {exc.pos}: {exc.msg})") from None
             return [k.strip() for k in text.split(",") if k.strip()]
         return value
+
+    @model_validator(mode="after")
+    def _distinct_key_names(self) -> Settings:
+        """Key names own jobs: two keys of one name would share them (and one would be the admin's)."""
+        from .security import named_keys
+
+        names = [n for n, _ in named_keys(self.api_keys, "key")] + [n for n, _ in named_keys(self.admin_keys, "admin")]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"API key names must be distinct (they own jobs): {', '.join(map(repr, twice))} twice")
+        secrets = [s for _, s in named_keys(self.api_keys, "key") + named_keys(self.admin_keys, "admin")]
+        if any(not s for s in secrets):
+            raise ValueError("an API key is empty")
+        return self
 
 
 @lru_cache

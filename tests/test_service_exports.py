@@ -86,7 +86,8 @@ def test_a_droppers_histories_and_cycles_as_csv(finished: tuple[TestClient, str]
     np.testing.assert_array_equal([float(r["top_force_n"]) for r in hist], detail["top_force_n"])
     np.testing.assert_array_equal([float(r["bottom_moment_nm"]) for r in hist], detail["bottom_moment_nm"])
     cycles = read_csv(c.get(f"/v1/assessments/{job}/droppers/{dropper}/cycles.csv").text)
-    assert list(cycles[0]) == ["range_n", "mean_n", "count"]  # the load curve's unit, N
+    assert list(cycles[0]) == ["end", "range_n", "mean_n", "count"]  # the load curve's unit, N
+    assert {r["end"] for r in cycles} == {detail["critical_end"]}  # the passage's end, named
     assert [float(r["range_n"]) for r in cycles] == detail["cycles"]["ranges"]
     assert [float(r["count"]) for r in cycles] == detail["cycles"]["counts"]
     assert c.get(f"/v1/assessments/{job}/droppers/9-9/cycles.csv").status_code == 404

@@ -119,3 +119,44 @@ def test_key_entries_are_named() -> None:
     from service.security import named_keys
 
     assert named_keys(["alice=s1", "s2", " bob = s3 "]) == [("alice", "s1"), ("key-2", "s2"), ("bob", "s3")]
+
+
+def test_a_base64_key_with_padding_is_one_secret_not_a_name_and_a_secret(tmp_path: Path) -> None:
+    """'Zm9vYmFy...==' split at its first '=' was the name 'Zm9v...' with the secret '=': the key
+    itself was refused and '=' let anyone in."""
+    from service.security import named_keys
+
+    key = "Zm9vYmFyYmF6cXV4MTIzNA=="
+    assert named_keys([key, "alice=s3cret-A"]) == [("key-1", key), ("alice", "s3cret-A")]
+    app = create_app(Settings(data_dir=tmp_path, api_keys=[key]), start_runner=False)
+    with TestClient(app) as c:
+        body = {"force_n": [0.0, 100.0, 0.0]}
+        assert c.post("/v1/fatigue", json=body, headers={"X-API-Key": key}).status_code == 200
+        assert c.post("/v1/fatigue", json=body, headers={"X-API-Key": "="}).status_code == 403
+
+
+@pytest.mark.parametrize(
+    ("keys", "admins", "said"),
+    [
+        (["key-2=aaa", "bbb"], [], "'key-2' twice"),  # the second bare key is key-2 too: they would share jobs
+        (["ops=aaa"], ["ops=bbb"], "'ops' twice"),
+        ('{"alice": "s3cr3t-A"}', [], "not an object"),
+        ('["alice=s3cr3t-A", "bob=s3cr3t-B"', [], "not a JSON list of keys"),
+    ],
+)
+def test_keys_that_would_share_jobs_or_cannot_be_read_are_refused_without_their_secrets(
+    tmp_path: Path, keys: object, admins: list[str], said: str
+) -> None:
+    with pytest.raises(ValueError, match=said) as err:
+        Settings(data_dir=tmp_path, api_keys=keys, admin_keys=admins)
+    assert "s3cr3t" not in str(err.value) and "aaa" not in str(err.value) and "bbb" not in str(err.value)
+
+
+def test_no_key_is_401_before_the_body_is_read(client: TestClient) -> None:
+    """A caller without a key learns nothing of the body's checks (it was 415 / 422)."""
+    for body, kind in (("{bad", "application/json"), ("{}", "text/plain"), ('{"a": 1, "a": 2}', "application/json")):
+        for path in ("/v1/assessments", "/v1/fatigue"):
+            r = client.post(path, content=body, headers={"content-type": kind})
+            assert r.status_code == 401, (path, body, r.text)
+    r = client.post("/v1/fatigue", content="{bad", headers={"content-type": "application/json", "X-API-Key": "nope"})
+    assert r.status_code == 403
