@@ -60,6 +60,9 @@ def reference_run(model: CatenaryModel, train: Train, settings: SimulationSettin
 
     Nothing of the production stepper is reused but the model's matrices: no Woodbury update, no
     windows, no Schur complement; every step assembles the tangent and solves it with SuperLU.
+    The start state is the production one (its static solution with the pantograph, through
+    ``_initial_static`` and the pantograph's static force), so step 0 agrees by construction: a
+    wrong start is not found here but by the statics tests (test_catenary_statics.py).
     """
     ga = GeneralizedAlpha(settings.spectral_radius)
     am, af, beta, gamma = ga.alpha_m, ga.alpha_f, ga.beta, ga.gamma
@@ -276,10 +279,13 @@ def test_outputs_are_consistent_with_each_other() -> None:
     res = simulate(model, Train.single(300 / 3.6, EN50318_PANTOGRAPH), SimulationSettings(run_to_m=180.0))
     elong = res.mw_height_m - res.cw_height_m - res.dropper_length_m[:, None]
     np.testing.assert_allclose(res.dropper_force_n, 1e5 * np.maximum(elong, 0.0), atol=1e-6)
-    # velocities are the derivatives of the heights (generalized-alpha is 2nd order)
-    dz = np.gradient(res.cw_height_m, res.time_step_s, axis=1)
-    scale = np.abs(res.cw_velocity_m_s).max()
-    assert np.abs(dz[:, 5:-5] - res.cw_velocity_m_s[:, 5:-5]).max() < 0.05 * scale
+    # velocities are the derivatives of the heights: each step's rise is the step times the mean
+    # of its two velocities (the trapezoid rule, second order like generalized-alpha): 0.11 % of
+    # dt max|v| here, against 0.87 % for velocities 1 % off and 4.8 % for 5 % off
+    z, v, dt = np.asarray(res.cw_height_m), np.asarray(res.cw_velocity_m_s), res.time_step_s
+    rise = np.diff(z, axis=1)
+    trapezoid = dt * 0.5 * (v[:, 1:] + v[:, :-1])
+    assert np.abs(rise - trapezoid)[:, 5:].max() < 0.003 * dt * np.abs(v).max()
     # uplift is from the wire's static position without the pantograph (EN 50318): at t = 0 the
     # pantograph presses at the first support, which stands up by its static force times the
     # elasticity there; supports three spans on do not feel it

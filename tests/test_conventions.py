@@ -132,9 +132,10 @@ def test_evaluate_takes_a_filter_and_the_ideal_default_is_unchanged(two_pantogra
     assert evaluate(res, section, force_filter=ContactForceFilter()) == default
     raw = evaluate(res, section, force_filter=ContactForceFilter(kind="none"))
     butter = evaluate(res, section, force_filter=ContactForceFilter(kind="butterworth", order=4))
-    # filtering removes variance; the mean is kept to round-off (the zero-phase pass has DC gain 1)
+    # filtering removes variance; the mean is kept (the zero-phase pass has DC gain 1: what is
+    # left, 0.01 N, is the section's ends, where the filtered and the ideal signal differ)
     assert butter.std_n < raw.std_n and default.std_n < raw.std_n
-    assert abs(butter.mean_n - default.mean_n) < 0.5
+    assert abs(butter.mean_n - default.mean_n) < 0.05
     assert raw.contact_loss_pct == default.contact_loss_pct  # counted on the unfiltered force
     with pytest.raises(ValueError, match=r"^cutoff_hz: "):
         evaluate(res, section, cutoff_hz=10.0, force_filter=ContactForceFilter())

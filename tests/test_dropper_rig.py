@@ -52,8 +52,9 @@ def test_rig_tightens_swings_and_settles(default_rig) -> None:
     t_1d = free_fall_estimate(RigParameters(), slack)
     assert 0.07 < s["first_tightening_s"] < 0.10
     assert abs(s["first_tightening_s"] - t_1d) < 0.015
-    # the chain tightens while still bowed and swinging: softer than a massless 1-D dropper
-    assert state.sensor_static_n < s["first_sensor_peak_n"] < 448.0
+    # the chain tightens while still bowed and swinging: softer than a massless 1-D dropper (448 N),
+    # near the independent implementation's 325 N (reference data, dropper-model.md; here 289 N)
+    assert 250.0 < s["first_sensor_peak_n"] < 400.0
     # left and right several times with large amplitude after it tightened
     assert s["max_lateral_after_tightening_m"] > 0.01
     assert s["mid_swings_over_10mm_after_tightening"] >= 4

@@ -13,6 +13,7 @@ from models.dynamics import SimulationSettings
 from models.en50318 import (
     REFERENCE_RANGES,
     STATISTICS,
+    ContactStatistics,
     check_ranges,
     evaluate,
     ideal_lowpass,
@@ -144,3 +145,40 @@ def test_command_prints_a_readable_table() -> None:
         check=True,
     )
     assert "standard deviation" in out.stdout and "PASS" in out.stdout
+
+
+# EN 50318:2002, Table of reference ranges (the seed paper's Table 1), transcribed here from the
+# standard's figures, not from models.en50318: rows 250 / 300 km/h
+STANDARD_TABLE = """
+mean_n           110 120 | 110 120
+std_n             26  31 |  32  40
+stat_max_n       190 210 | 210 230
+stat_min_n        20  40 |  -5  20
+max_n            175 210 | 190 225
+min_n             50  75 |  30  55
+uplift_max_mm     48  55 |  55  65
+contact_loss_pct   0   0 |   0   0
+"""
+
+
+def test_the_reference_ranges_are_the_standards() -> None:
+    for line in STANDARD_TABLE.strip().splitlines():
+        name, rest = line.split(maxsplit=1)
+        low250, high250, _, low300, high300 = rest.split()
+        assert REFERENCE_RANGES[250][name] == (float(low250), float(high250)), name
+        assert REFERENCE_RANGES[300][name] == (float(low300), float(high300)), name
+    assert set(REFERENCE_RANGES[250]) == set(REFERENCE_RANGES[300]) == set(STATISTICS)
+
+
+@pytest.mark.parametrize("speed", [250, 300])
+def test_check_ranges_fails_just_outside_each_bound_and_passes_just_inside(speed: int) -> None:
+    """The check the validation rests on can fail: each statistic alone a little outside its
+    range (at the 0.1 the check rounds to) fails it, and only it."""
+    ranges = REFERENCE_RANGES[speed]
+    middle = {k: 0.5 * (lo + hi) for k, (lo, hi) in ranges.items()}
+    assert all(check_ranges(ContactStatistics(**middle), speed).values())
+    for k, (lo, hi) in ranges.items():
+        for value, inside in ((lo, True), (hi, True), (lo - 0.2, False), (hi + 0.2, False)):
+            got = check_ranges(ContactStatistics(**{**middle, k: value}), speed)
+            assert got[k] is inside, (k, value)
+            assert all(v for name, v in got.items() if name != k)

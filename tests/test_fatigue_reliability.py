@@ -32,7 +32,7 @@ LOAD = "illustrative-dropper-load-k5"
     ("trains_per_day", "pantographs", "days"),
     [(1e-200, 1, 1e-200), (1e-300, 1, 1e-30)],
 )
-def test_traffic_whose_passages_a_year_under_or_overflow_is_rejected(
+def test_traffic_whose_passages_a_year_underflow_is_rejected(
     trains_per_day: float, pantographs: int, days: float
 ) -> None:
     with pytest.raises(ValueError, match=r"^trains_per_day: .*passages a year.*not a positive finite number"):
@@ -54,8 +54,11 @@ def test_assessment_with_underflowing_traffic_raises_instead_of_dividing_by_zero
 def test_tiny_but_representable_traffic_still_gives_a_life() -> None:
     t = Traffic(1e-150, 1, 1e-150)  # 1e-300 passages a year: a float
     assert t.passages_per_year == pytest.approx(1e-300, rel=1e-12)
-    res = assess_history([0.0, 200.0, 0.0], curve=LOAD, traffic=Traffic(1e-3, 1, 1.0))
+    res = assess_history([0.0, 200.0, 0.0], curve=LOAD, traffic=t)  # that traffic, not another
+    # one cycle (the residue repeated) of amplitude 100 N at the knee (2e6 cycles): D = 1 / 2e6,
+    # a life of 2e6 passages, at 1e-300 passages a year
     assert res.years_to_failure is not None and math.isfinite(res.years_to_failure)
+    assert res.years_to_failure == pytest.approx(2e6 / 1e-300, rel=1e-9)
 
 
 def test_model_assessment_with_underflowing_traffic_is_rejected_when_made() -> None:

@@ -134,7 +134,12 @@ def test_lives_statistics_and_the_critical_list(mix) -> None:  # type: ignore[no
     # each pantograph's uplift over its own passage, as in a simulation (was missing: null in the API)
     assert all(0.0 < s["uplift_passage_max_mm"] <= s["uplift_max_mm"] for s in stats)
     assert [(s["train_type"], s["pantograph"]) for s in stats] == [("single", 0), ("double", 0), ("double", 1)]
-    assert all(s["std_over_members"]["mean_n"] >= 0 for s in stats)
+    # the spread over the members is theirs: the standard deviation of each member's mean force
+    for s in stats:
+        t = [tt.name for tt in mix.assessment.traffic].index(s["train_type"])
+        means = [m.contact[s["pantograph"]]["mean_n"] for m in mix.members[t]]
+        assert s["std_over_members"]["mean_n"] == pytest.approx(float(np.std(means, ddof=1)), rel=1e-12)
+        assert s["std_over_members"]["mean_n"] > 0  # the members' speeds differ, so do their forces
 
 
 def test_remaining_life_and_the_edges() -> None:

@@ -291,7 +291,19 @@ def test_fatigue_of_counted_cycles_and_stress_curves(client: TestClient) -> None
     )
     assert r.status_code == 200, r.text
     # with a moment history both outer fibres are assessed and the more damaged one reported
-    assert r.json()["critical_fibre"] in ("axial+bending", "axial-bending")
+    from fatigue import Section, assess_history, preset_curve
+    from service.schemas import SectionSpec
+
+    spec = SectionSpec()  # the request's default section
+    lib = assess_history(
+        [80, 120, 60, 140, 80],
+        [0, 0.01, -0.01, 0.02, 0],
+        curve=preset_curve("illustrative-dropper-wire-stress-k5"),
+        section=Section.stranded_wire(area_m2=spec.area_mm2 * 1e-6, stress_concentration=spec.stress_concentration),
+        residue="repeat",
+    )
+    assert r.json()["critical_fibre"] == lib.critical_fibre == max(lib.damage_by_fibre, key=lib.damage_by_fibre.get)
+    assert r.json()["damage_per_passage"] == pytest.approx(lib.damage_per_passage, rel=1e-12)
 
 
 def test_non_finite_samples_answer_422(client: TestClient) -> None:
