@@ -190,6 +190,9 @@ class FatigueSetup:
     safety_factor_life: float = 1.0
 
     def __post_init__(self) -> None:
+        require(
+            isinstance(self.curve, SNCurve), "curve", f"must be an SNCurve (fatigue.preset_curve), got {self.curve!r}"
+        )
         stress = self.curve.amplitude_unit == "MPa"
         require(not stress or self.section is not None, "section", "required with a stress-based curve")
         require(

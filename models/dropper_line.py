@@ -473,10 +473,16 @@ def simulate_line(
     """
     t0 = time.perf_counter()
     require(
-        isinstance(clamps, Line) or clamps == "rigid",
+        isinstance(clamps, Line) or (isinstance(clamps, str) and clamps == "rigid"),
         "clamps",
         f"must be the simulated Line (compliant clamps) or 'rigid', got {clamps!r}",
     )
+    for name, value, kind in (
+        ("wire", wire, DropperWire),
+        ("settings", settings, ChainSettings),
+        ("window", window, LineWindow),
+    ):
+        require(value is None or isinstance(value, kind), name, f"must be a {kind.__name__} or None, got {value!r}")
     n_all = catenary.dropper_length_m.size
     if droppers is not None:
         given = list(droppers)
@@ -491,7 +497,11 @@ def simulate_line(
     require(idx.size >= 1, "droppers", "select at least one dropper")
     for i in idx:
         require(0 <= int(i) < n_all, "droppers", f"index {int(i)} outside 0..{n_all - 1}")
-    require(isinstance(workers, int) and workers >= 1, "workers", f"must be an integer >= 1, got {workers!r}")
+    require(
+        isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1,
+        "workers",
+        f"must be an integer >= 1, got {workers!r}",
+    )
     k_fem = infer_dropper_stiffness_n_m(catenary)
     if wire is None:
         wire = DropperWire(axial_stiffness_n_m=k_fem)

@@ -386,10 +386,15 @@ def section_settings(
     ``run_in_m`` before the analysis section (the leading one exactly, the others further back by
     their offsets) and keep each in contact until ``run_out_m`` past its end
     (``pantograph_start="all_on_wire"``; the other settings from ``base``)."""
+    require(np.shape(section_m) == (2,), "section_m", f"must be (start, end) [m], got {section_m!r}")
     start, end = section_m
+    for name, value in (("section_m", start), ("section_m", end), ("run_in_m", run_in_m), ("run_out_m", run_out_m)):
+        number = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+        require(number and bool(np.isfinite(value)), name, f"must be finite numbers [m], got {value!r}")
     require(end > start, "section_m", f"end must exceed start, got {section_m}")
-    require(bool(np.isfinite(run_in_m)) and run_in_m >= 0.0, "run_in_m", f"must be >= 0 m, got {run_in_m}")
-    require(bool(np.isfinite(run_out_m)) and run_out_m >= 0.0, "run_out_m", f"must be >= 0 m, got {run_out_m}")
+    require(run_in_m >= 0.0, "run_in_m", f"must be >= 0 m, got {run_in_m}")
+    require(run_out_m >= 0.0, "run_out_m", f"must be >= 0 m, got {run_out_m}")
+    require(base is None or isinstance(base, SimulationSettings), "base", f"must be SimulationSettings, got {base!r}")
     return dataclasses.replace(
         base or SimulationSettings(),
         run_from_m=start - run_in_m,

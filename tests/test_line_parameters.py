@@ -184,3 +184,20 @@ def test_the_python_api_names_a_wrong_type_or_value() -> None:
         InService(years=1.0, consumed_damage=(("2-1", "x"),))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^consumed_damage\[0\]: must be a \(dropper id, damage\) pair"):
         InService(years=1.0, consumed_damage=({"2-1": 0.1},))  # type: ignore[arg-type]
+
+
+def test_the_dropper_and_fatigue_entry_points_name_a_wrong_type() -> None:
+    from models.assessment import FatigueSetup
+    from models.dropper_line import simulate_line
+    from models.dynamics import section_settings
+
+    with pytest.raises(ValueError, match=r"^curve: must be an SNCurve"):
+        FatigueSetup(None)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^run_in_m: must be finite numbers"):
+        section_settings((0.0, 100.0), "10", 10.0)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^section_m: must be \(start, end\)"):
+        section_settings((0.0,), 10.0, 10.0)  # type: ignore[arg-type]
+    # the arguments are checked before the catenary run is read: none is needed to see it
+    for kwargs, field in (({"settings": "x"}, "settings"), ({"window": 5}, "window"), ({"wire": "x"}, "wire")):
+        with pytest.raises(ValueError, match=rf"^{field}: must be a"):
+            simulate_line(None, clamps="rigid", **kwargs)  # type: ignore[arg-type]
