@@ -128,3 +128,15 @@ def test_presag_that_needs_pushing_droppers_is_refused() -> None:
 def test_bad_element_length_is_refused(h: float) -> None:
     with pytest.raises(ValueError, match="element_length_m"):
         build_model(EN50318_LINE, element_length_m=h)
+
+
+def test_the_reference_lines_elasticity_is_the_published_one() -> None:
+    """Static elasticity at 100 N of the EN 50318 line as public implementations give it (reference
+    data, en50318-2002.md: 0.23 mm/N at a support, 0.45 mm/N at mid-span), to their two figures."""
+    from models.elasticity import elasticity_m_n
+
+    model = build_model(EN50318_LINE)
+    support = 4 * EN50318_LINE.span_length_m  # a support in the middle of the line
+    at_support, at_mid = 1e3 * elasticity_m_n(model, [support, support + 0.5 * EN50318_LINE.span_length_m], 100.0)
+    assert at_support == pytest.approx(0.23, abs=0.005)  # 0.229
+    assert at_mid == pytest.approx(0.45, abs=0.005)  # 0.453
