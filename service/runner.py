@@ -230,6 +230,10 @@ class JobRunner:
             gc.collect()
         if self._thread is not None:
             self._thread.join(timeout=5)
+            # the dispatcher may have held the pool (a local of its last pass) through the collect
+            # above; with it joined, the pool's queues go now, their semaphores unlinked, instead
+            # of being reported leaked by the resource tracker at exit
+            gc.collect()
 
     @property
     def ready(self) -> str | None:
