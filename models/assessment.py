@@ -61,7 +61,7 @@ from .dynamics import (
     window_lengths_m,
 )
 from .en50318 import IDEAL_20_HZ, ContactForceFilter, evaluate
-from .line import Line, require, require_at_most, require_finite, require_non_negative, require_positive
+from .line import Line, is_real, require, require_at_most, require_finite, require_non_negative, require_positive
 from .pantograph import Train
 from .records import SteppedRows, moving_block, row_from_moving
 from .simulation import spans_section_m
@@ -128,9 +128,8 @@ class TrainType:
         require_positive(self.trains_per_day, "trains_per_day")
         require_at_most(self.trains_per_day, MAX_TRAINS_PER_DAY, "trains_per_day", "one train a second")
         given = self.speed_sigma_m_s
-        number = isinstance(given, int | float | np.integer | np.floating) and not isinstance(given, bool)
         require(
-            given is None or number,
+            given is None or is_real(given),
             "speed_sigma_m_s",
             f"must be None (the default scatter) or a speed [m/s], got {given!r}",
         )
@@ -232,7 +231,7 @@ class InService:
             require(ok, f"consumed_damage[{i}]", f"must be a (dropper id, damage) pair, got {pair!r}")
             value = pair[1]
             require(
-                isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool),
+                is_real(value),
                 f"consumed_damage[{i}]",
                 f"the damage must be a number, got {value!r}",
             )

@@ -43,7 +43,7 @@ from .catenary import CatenaryModel, build_model
 from .catenary_stepper import _pantograph_equilibrium, _Stepper
 from .fe import CW, FloatArray, IntArray
 from .integrators import GeneralizedAlpha
-from .line import Line, require, require_positive
+from .line import Line, is_real, require, require_positive
 from .pantograph import Train
 from .records import SteppedRows, derived
 
@@ -139,12 +139,7 @@ class SimulationSettings:
             value = getattr(self, name)
             if value is not None:
                 require(
-                    bool(
-                        isinstance(value, int | float | np.integer | np.floating)
-                        and not isinstance(value, bool)
-                        and np.isfinite(value)
-                        and value >= MIN_WINDOW_EDGE_M
-                    ),
+                    bool(is_real(value) and np.isfinite(value) and value >= MIN_WINDOW_EDGE_M),
                     name,
                     f"must be None or a length >= {MIN_WINDOW_EDGE_M:g} m, got {value!r}",
                 )
@@ -167,12 +162,7 @@ class SimulationSettings:
     def run_window_m(self, line: Line) -> tuple[float, float]:
         for name in ("run_from_m", "run_to_m"):
             value = getattr(self, name)
-            require(
-                value is None
-                or (isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)),
-                name,
-                f"must be None or a position [m], got {value!r}",
-            )
+            require(value is None or is_real(value), name, f"must be None or a position [m], got {value!r}")
         start = 0.0 if self.run_from_m is None else float(self.run_from_m)
         end = line.length_m if self.run_to_m is None else float(self.run_to_m)
         lo, hi = line.model_extent_m
@@ -389,8 +379,7 @@ def section_settings(
     require(np.shape(section_m) == (2,), "section_m", f"must be (start, end) [m], got {section_m!r}")
     start, end = section_m
     for name, value in (("section_m", start), ("section_m", end), ("run_in_m", run_in_m), ("run_out_m", run_out_m)):
-        number = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
-        require(number and bool(np.isfinite(value)), name, f"must be finite numbers [m], got {value!r}")
+        require(is_real(value) and bool(np.isfinite(value)), name, f"must be finite numbers [m], got {value!r}")
     require(end > start, "section_m", f"end must exceed start, got {section_m}")
     require(run_in_m >= 0.0, "run_in_m", f"must be >= 0 m, got {run_in_m}")
     require(run_out_m >= 0.0, "run_out_m", f"must be >= 0 m, got {run_out_m}")

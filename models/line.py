@@ -23,15 +23,14 @@ def require(condition: bool, name: str, reason: str) -> None:
         raise ValueError(f"{name}: {reason}")
 
 
+def is_real(value: object) -> bool:
+    """A real number: an int, a float or a numpy one (``True`` is not one, nor is ``"1"``)."""
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+
+
 def require_finite(value: float, name: str) -> None:
-    """A real number (``True`` is not one, nor is ``"1"``) that is finite."""
-    require(
-        isinstance(value, int | float | np.integer | np.floating)
-        and not isinstance(value, bool)
-        and math.isfinite(value),
-        name,
-        f"must be a finite number, got {value!r}",
-    )
+    """A real number (:func:`is_real`) that is finite."""
+    require(is_real(value) and math.isfinite(value), name, f"must be a finite number, got {value!r}")
 
 
 def require_at_most(

@@ -53,7 +53,7 @@ def finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def _rows(r: AssessmentResult) -> list[dict[str, Any]]:
+def dropper_rows(r: AssessmentResult) -> list[dict[str, Any]]:
     a, lv = r.assessment, r.lives
     n_year = a.passages_per_year
     total = float(n_year.sum())
@@ -126,7 +126,7 @@ CRITICAL_FIELDS = (
 def outcome(r: AssessmentResult) -> Outcome:
     """The job's stored result: summary, dropper table and arrays."""
     a = r.assessment
-    rows = _rows(r)
+    rows = dropper_rows(r)
     critical = [{k: rows[j][k] for k in CRITICAL_FIELDS} for j in r.critical[:5]]
     replace_first = None
     if r.remaining is not None:

@@ -29,8 +29,8 @@ from models.line import SteadyArm
 from .convert import LINE_PRESETS, assessment_from_request
 from .pipeline import (
     SE_WARNING_SHARE,
-    _rows,
     bending_warning,
+    dropper_rows,
     largest_relative_se,
     short_line_warning,
     slack_warning,
@@ -367,7 +367,7 @@ def case_warnings(outcome: StudyOutcome) -> list[str]:
     for once in (short_line_warning(first), bending_warning(first)):
         if once is not None:
             out.append(once)
-    rows = [_rows(r) for r in outcome.results]
+    rows = [dropper_rows(r) for r in outcome.results]
     where = [f"{c['variant']} at {c['speed_kmh']:g} km/h" for c in outcome.cases]
     slack = [sum(row["slack_time_s"] > 0 for row in case) for case in rows]
     if any(slack):
