@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._validation import InfFloat, as_float_1d, check_at_least, check_positive
-from .counting import Cycles, CycleSource, Residue, count_cycles
+from .counting import Cycles, CycleSource, Residue, check_magnitude, count_cycles
 from .mean_stress import MeanStressCorrection, MeanStressMethod
 from .presets import preset_curve
 from .section import Section
@@ -411,6 +411,8 @@ def assess_history(
                 "axial-bending": stresses["axial-bending"],
             }
         )
+    for h in histories.values():  # a range or mean of two finite loads can still overflow
+        check_magnitude("force_n", float(np.abs(h).max()))
     fibre_cycles = {f: count_cycles(h, residue) for f, h in histories.items()}
     return _assess(fibre_cycles, c, ms, sf_load, sf_life, traffic, "force_n")
 

@@ -167,6 +167,21 @@ def _extract(reversals: list[float]) -> NDArray[np.float64]:
     return np.fromiter(flat, dtype=np.float64).reshape(-1, 5)
 
 
+HALF_LARGEST_FLOAT = float(np.finfo(np.float64).max) / 2.0
+"""The largest magnitude a history may hold: a cycle's range (a difference of two values) and
+mean (their half sum) then stay floats."""
+
+
+def check_magnitude(name: str, largest_abs: float) -> None:
+    """``ValueError`` naming ``name`` where a history's values reach beyond half the largest float
+    (about 9e307), so that a cycle's range or mean would overflow."""
+    if largest_abs > HALF_LARGEST_FLOAT:
+        raise ValueError(
+            f"{name}: holds a value of magnitude {largest_abs:g}, beyond half the largest float "
+            f"({HALF_LARGEST_FLOAT:.3g}), so the ranges and means of its cycles could overflow: check the units"
+        )
+
+
 def _as_cycles(rows: NDArray[np.float64], residue: CycleSource) -> Cycles:
     return Cycles(rows[:, _RNG], rows[:, _MEAN], rows[:, _CNT], residue)
 
@@ -252,6 +267,7 @@ def count_cycles(history: ArrayLike, residue: Residue = "half") -> Cycles:
     if residue not in _RESIDUES:
         raise ValueError(f"residue: must be one of {_RESIDUES}, got {residue!r}")
     x = as_float_1d("history", history)
+    check_magnitude("history", float(np.abs(x).max()))
     _, rev = turning_points(x)
     if residue == "repeat":
         return _as_cycles(_count_periodic(rev), "repeat")
@@ -302,6 +318,7 @@ class RainflowCounter:
         x = as_float_1d("chunk", chunk, allow_empty=True)
         if x.size == 0:
             return
+        check_magnitude("chunk", float(np.abs(x).max()))
         self._n_samples += int(x.size)
         prefix = [*self._stack, self._pending] if self._pending is not None else []
         _, tp = turning_points(np.concatenate([np.asarray(prefix, dtype=np.float64), x]))

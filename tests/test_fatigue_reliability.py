@@ -21,6 +21,7 @@ from fatigue import (
     miner_damage,
     preset_curve,
 )
+from fatigue.counting import HALF_LARGEST_FLOAT
 
 LOAD = "illustrative-dropper-load-k5"
 
@@ -159,6 +160,27 @@ def test_a_damage_beyond_the_float_range_names_the_history() -> None:
         assess_history([0.0, 1e308, 0.0], curve=stress, section=Section(area_m2=1e-6))
     with pytest.raises(ValueError, match=r"^ranges: .*overflows"):
         assess_cycles([1e300], None, [1.0], curve=LOAD)
+
+
+@pytest.mark.parametrize("history", [[0.0, 1e308, -1e308, 0.0], [1e308, 1.7e308, 1e308]])
+def test_a_history_whose_ranges_or_means_could_leave_the_float_range_names_it(history: list[float]) -> None:
+    """Finite loads whose difference (a range) or half sum (a mean) would overflow: the error
+    names the input the user gave and says to check the units, not a derived ``ranges`` or
+    ``means``; the streaming counter refuses such a chunk and keeps what came before it."""
+    with pytest.raises(ValueError, match=r"^force_n: holds a value of magnitude 1(\.7)?e\+308, beyond half.*units"):
+        assess_history(history, curve=LOAD)
+    with pytest.raises(ValueError, match=r"^history: holds a value"):
+        count_cycles(history)
+    counter = RainflowCounter()
+    counter.feed([0.0, 5.0])
+    with pytest.raises(ValueError, match=r"^chunk: holds a value"):
+        counter.feed(history)
+    assert counter.n_samples == 2
+    assert counter.cycles().ranges.tolist() == [5.0]
+    big = 0.999 * HALF_LARGEST_FLOAT  # at the limit: counted, ranges and means finite
+    cycles = count_cycles([big, -big, big, big / 2])
+    assert np.isfinite(cycles.ranges).all() and np.isfinite(cycles.means).all()
+    assert cycles.ranges.max() == 2 * big
 
 
 def test_a_zero_count_does_exactly_no_damage() -> None:
