@@ -90,6 +90,13 @@ def _life(damage_per_year: FloatArray, gamma: float) -> FloatArray:
         return np.where(damage_per_year > 0, 1.0 / (gamma * np.maximum(damage_per_year, 1e-300)), math.inf)
 
 
+def _unit(peak: FloatArray) -> FloatArray:
+    """A power of two near each ``peak`` (1 where it is 0): dividing by it and multiplying back
+    is exact, so statistics of values divided by it are today's to the bit wherever their squares
+    and fourth powers were floats, and stay floats where they were not."""
+    return np.where(peak > 0.0, np.ldexp(1.0, np.frexp(peak)[1]), 1.0)
+
+
 def _regresses(members: int, p: int) -> bool:
     """Whether :func:`mean_and_se` regresses on the p controls (it needs p + 3 members or more)."""
     return p > 0 and members >= p + 3
@@ -100,7 +107,8 @@ def combined_degrees_of_freedom(weighted_se: FloatArray, dof: ArrayLike) -> Floa
     (``weighted_se`` (types, droppers), ``dof`` (types,) or (types, droppers)): (sum_t w_t^2)^2 /
     sum_t (w_t^4 / nu_t) (Satterthwaite, Biometrics Bulletin 2, 1946). One type: its own nu; where
     every w_t is 0, the smallest nu_t (the interval is a point there anyway)."""
-    w2 = np.asarray(weighted_se, dtype=float) ** 2
+    w = np.asarray(weighted_se, dtype=float)
+    w2 = (w / _unit(np.abs(w).max(axis=0))) ** 2  # nu is unchanged; its 4th powers stay floats
     nu = np.asarray(dof, dtype=float)
     if nu.ndim == 1:
         nu = nu.reshape(-1, *([1] * (w2.ndim - 1)))
@@ -137,6 +145,18 @@ def mean_se_dof(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray,
     """
     k = y.shape[0]
     p = 0 if controls is None else controls.shape[1]
+    # each dropper's members divided by a power of two near their largest, so that squares neither
+    # under- nor overflow whatever the damages' scale (every statistic here is linear in y's scale)
+    scale = _unit(np.abs(y).max(axis=0))
+    y = y / scale
+    mu, se, nu = _mean_se_dof_scaled(y, controls, k, p)
+    return mu * scale, se * scale, nu
+
+
+def _mean_se_dof_scaled(
+    y: FloatArray, controls: FloatArray | None, k: int, p: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`mean_se_dof` of members of order 1."""
     plain = y.mean(axis=0), y.std(axis=0, ddof=1) / math.sqrt(k), np.full(y.shape[1:], float(k - 1))
     if not _regresses(k, p):
         return plain
@@ -176,8 +196,8 @@ def ensemble_lives(
     Deterministic for a given ``seed``.
     """
     d = np.asarray(damage, dtype=float)
-    if d.ndim != 4:
-        raise ValueError(f"damage: must have shape (types, members, droppers, ends), got {d.shape}")
+    if d.ndim != 4 or d.shape[3] != 2:
+        raise ValueError(f"damage: must have shape (types, members, droppers, 2 ends), got {d.shape}")
     n_types, k, n_drop, _ = d.shape
     if k < 2:
         raise ValueError(f"damage: an ensemble needs at least 2 members for its spread, got {k}")
@@ -223,12 +243,14 @@ def ensemble_lives(
     dof_t = np.array([nu[pick, end] for _, _, nu in both_ends])
     # sums written out in the order of the types, so that a mix is exactly the sum of its parts
     per_year = np.zeros(n_drop)
+    weighted_se = n[:, None] * per_passage_se
+    unit = _unit(weighted_se.max(axis=0))  # the sum of squares of order 1, whatever the scale
     var_year = np.zeros(n_drop)
     for t in range(n_types):
         per_year = per_year + n[t] * per_passage[t]
-        var_year = var_year + (n[t] * per_passage_se[t]) ** 2
-    per_year_se = np.sqrt(var_year)
-    dof = combined_degrees_of_freedom(n[:, None] * per_passage_se, dof_t)
+        var_year = var_year + (weighted_se[t] / unit) ** 2
+    per_year_se = unit * np.sqrt(var_year)
+    dof = combined_degrees_of_freedom(weighted_se, dof_t)
     t_975 = stdtrit(dof, 0.975)
     life = _life(per_year, gamma)
     ci = np.stack([_life(per_year + t_975 * per_year_se, gamma), _life(per_year - t_975 * per_year_se, gamma)], axis=1)

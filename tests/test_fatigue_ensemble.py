@@ -153,6 +153,8 @@ def test_the_control_variate_estimate_falls_back_to_the_mean_where_it_cannot_be_
         ({"damage": -np.ones((1, 4, 3, 2))}, "damage"),
         ({"damage": np.full((1, 4, 3, 2), np.nan)}, "damage"),
         ({"damage": np.ones((4, 3, 2))}, "damage"),
+        ({"damage": np.ones((1, 4, 3, 3))}, "damage"),
+        ({"damage": np.ones((1, 4, 3, 1))}, "damage"),
         ({"passages_per_year": [0.0]}, "passages_per_year"),
         ({"passages_per_year": [1.0, 2.0]}, "passages_per_year"),
         ({"safety_factor_life": 0.5}, "safety_factor_life"),
@@ -263,3 +265,29 @@ def test_a_mix_combines_the_types_degrees_of_freedom_by_welch_satterthwaite() ->
     # the formula itself: equal weights and degrees of freedom add them; one weight alone keeps its own
     np.testing.assert_allclose(combined_degrees_of_freedom(np.array([[1.0], [1.0]]), np.array([10, 10])), [20.0])
     np.testing.assert_allclose(combined_degrees_of_freedom(np.array([[2.0], [0.0]]), np.array([7, 30])), [7.0])
+
+
+@pytest.mark.parametrize("scale", [1e-170, 1e-85, 1e76, 1e150])
+def test_the_statistics_scale_with_the_damages_whatever_their_size(scale: float) -> None:
+    """Every statistic is linear (or invariant) in the damages' scale: at scales where squares or
+    fourth powers of the damages would under- or overflow, the standard error, the degrees of
+    freedom (Welch-Satterthwaite of two types, one with a control) and the interval are those at
+    1e-6, scaled; with a power-of-two scale exactly so."""
+    rng = np.random.default_rng(3)
+    k = 6
+    damage = np.zeros((2, k, 3, 2))
+    damage[..., 0] = rng.lognormal(0.0, 0.5, (2, k, 3))
+    controls = [rng.standard_normal((k, 1)), np.zeros((k, 0))]
+    n = [3e4, 1e4]
+    ref = ensemble_lives(1e-6 * damage, n, controls=controls, bootstrap=0)
+    got = ensemble_lives(scale * damage, n, controls=controls, bootstrap=0)
+    ratio = scale / 1e-6
+    np.testing.assert_allclose(got.damage_per_year, ratio * ref.damage_per_year, rtol=1e-13)
+    np.testing.assert_allclose(got.damage_per_year_se, ratio * ref.damage_per_year_se, rtol=1e-13)
+    np.testing.assert_allclose(got.damage_per_year_dof, ref.damage_per_year_dof, rtol=1e-13)
+    assert np.all(ref.damage_per_year_dof > 4.0)  # the two types combined: more than either alone
+    np.testing.assert_allclose(got.life_years_ci95 * ratio, ref.life_years_ci95, rtol=1e-12)
+    exact = ensemble_lives(2.0**-300 * damage, n, controls=controls, bootstrap=0)
+    base = ensemble_lives(damage, n, controls=controls, bootstrap=0)
+    assert np.array_equal(exact.damage_per_year_se, 2.0**-300 * base.damage_per_year_se)
+    assert np.array_equal(exact.damage_per_year_dof, base.damage_per_year_dof)
