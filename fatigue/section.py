@@ -31,9 +31,11 @@ __all__ = [
 #: Bz II 10 mm^2 dropper wire (10/49): metallic area 9.6 mm^2 (public Norwegian OCL module, see
 #: the project's reference data).
 DROPPER_WIRE_AREA_M2 = 9.6e-6
-#: Effective bending stiffness of that wire, EI = k_T * l0 = 0.6371 N m/rad * 0.0357 m
-#: (dropper multibody paper, Table II).
-DROPPER_WIRE_EI_EFF_NM2 = 0.0227
+#: Effective bending stiffness of that wire, EI = k_T * l0 = 0.01112 N m/deg (0.6371 N m/rad) *
+#: 0.0357 m = 0.022745 N m^2 (dropper multibody paper, Table II): computed as the dropper chain
+#: (``models.dropper_wire.PAPER_EI_NM2``) computes it, so that the strand's curvature M / EI_eff
+#: is the chain's own (0.0227, its rounding, made bending stresses 0.2 % high).
+DROPPER_WIRE_EI_EFF_NM2 = 0.01112 * 180.0 / math.pi * 0.0357
 #: ASSUMED diameter of one strand wire: 49 wires sharing 9.6 mm^2 is 0.196 mm^2 each, d = 0.50 mm.
 ASSUMED_STRAND_WIRE_DIAMETER_M = 0.5e-3
 #: ASSUMED Young's modulus of a bronze strand wire (typical handbook order for Cu-Sn/Cu-Mg

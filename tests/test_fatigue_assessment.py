@@ -25,6 +25,7 @@ from fatigue import (
     miner_damage,
     preset_curve,
 )
+from models.dropper_wire import PAPER_EI_NM2
 
 STRESS_CURVE = SNCurve("t-mpa", 100.0, 1e6, 5.0, miner="elementary", amplitude_unit="MPa")
 LOAD_CURVE = SNCurve("t-n", 100.0, 1e6, 5.0, miner="elementary", amplitude_unit="N")
@@ -53,13 +54,15 @@ def test_solid_round_by_hand() -> None:
 def test_stranded_wire_defaults_by_hand() -> None:
     s = Section.stranded_wire()
     assert s.area_m2 == 9.6e-6
-    # E_w d_w / (2 EI_eff) = 110e9 * 0.5e-3 / (2 * 0.0227)
-    assert s.bending_pa_per_nm == pytest.approx(1.2114537445e9, rel=1e-9)
-    # 80 N static -> 8.333 MPa; 0.01 N m -> 12.11 MPa in a strand wire
+    # EI_eff = k_T l0 = 0.01112 N m/deg * 180 / pi * 0.0357 m = 0.0227455 N m^2 (the chain's);
+    # E_w d_w / (2 EI_eff) = 110e9 * 0.5e-3 / (2 * 0.0227455)
+    assert s.bending_pa_per_nm == pytest.approx(1.20903e9, rel=1e-5)
+    # 80 N static -> 8.333 MPa; 0.01 N m -> 12.09 MPa in a strand wire
     assert s.axial_stress_mpa(80.0) == pytest.approx(8.3333333333, rel=1e-9)
-    assert s.bending_stress_mpa(0.01) == pytest.approx(12.114537445, rel=1e-9)
+    assert s.bending_stress_mpa(0.01) == pytest.approx(12.0903, rel=1e-5)
+    assert Section.stranded_wire().bending_pa_per_nm * PAPER_EI_NM2 == pytest.approx(110e9 * 0.5e-3 / 2, rel=1e-15)
     k = Section.stranded_wire(wire_diameter_m=0.4e-3, wire_modulus_pa=120e9, stress_concentration=2)
-    assert k.bending_pa_per_nm == pytest.approx(120e9 * 0.4e-3 / (2 * 0.0227), rel=1e-12)
+    assert k.bending_pa_per_nm == pytest.approx(120e9 * 0.4e-3 / (2 * 0.0227455), rel=1e-5)
     assert k.stress_concentration == 2.0
 
 
