@@ -269,9 +269,12 @@ def reference_section_m() -> tuple[float, float]:
 
 
 def check_ranges(stats: ContactStatistics, speed_kmh: int) -> dict[str, bool]:
+    """Whether each statistic lies inside its EN 50318:2002 reference range (Table 1), bounds
+    included, as computed (not rounded first: a value rounded to the table's 0.1 would let
+    sigma = 31.04 N pass 26-31 N, and a contact loss of 0.04 % pass the standard's 0 %)."""
     ranges = REFERENCE_RANGES[speed_kmh]
     values = stats.as_dict()
-    return {k: ranges[k][0] <= round(values[k], 1) <= ranges[k][1] for k in STATISTICS}
+    return {k: ranges[k][0] <= values[k] <= ranges[k][1] for k in STATISTICS}
 
 
 def run_reference(

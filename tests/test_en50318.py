@@ -173,12 +173,12 @@ def test_the_reference_ranges_are_the_standards() -> None:
 @pytest.mark.parametrize("speed", [250, 300])
 def test_check_ranges_fails_just_outside_each_bound_and_passes_just_inside(speed: int) -> None:
     """The check the validation rests on can fail: each statistic alone a little outside its
-    range (at the 0.1 the check rounds to) fails it, and only it."""
+    range (by 0.01, or by 1e-9: the check does not round) fails it, and only it."""
     ranges = REFERENCE_RANGES[speed]
     middle = {k: 0.5 * (lo + hi) for k, (lo, hi) in ranges.items()}
     assert all(check_ranges(ContactStatistics(**middle), speed).values())
     for k, (lo, hi) in ranges.items():
-        for value, inside in ((lo, True), (hi, True), (lo - 0.2, False), (hi + 0.2, False)):
+        for value, inside in ((lo, True), (hi, True), (lo - 0.01, False), (hi + 0.01, False), (hi + 1e-9, False)):
             got = check_ranges(ContactStatistics(**{**middle, k: value}), speed)
             assert got[k] is inside, (k, value)
             assert all(v for name, v in got.items() if name != k)
