@@ -13,7 +13,8 @@ Reference state (:attr:`Pantograph.force_reference`): by default the springs are
 pantograph is in equilibrium with the contact force equal to the static force when its head
 touches the contact wire at the wire's design height (0 m); moving the head up by u then lowers
 the static force by ``k_roof * u`` (EN 50318:2002 does not say where the frame spring is relaxed;
-this moves the mean contact force by about 1 N on the reference line). With ``"start"`` the
+this moves the mean contact force by about 1.4 N on the reference line, -1.3 N as computed:
+docs/catenary.md). With ``"start"`` the
 springs are set so that the static contact force at the pantograph's start, in the coupled
 static equilibrium with the wire, is the given static force plus the aerodynamic part.
 """
@@ -29,8 +30,9 @@ import numpy.typing as npt
 from .line import require, require_at_most, require_finite, require_non_negative, require_positive
 
 # Upper bounds, each far beyond any pantograph built (heads and frames of 5-20 kg, springs of
-# 1e3-1e5 N/m, static forces of 50-150 N, EN 50367's mean force ~ 200 N at 320 km/h): they reject
-# wrong units and keep the arithmetic far from overflow; no case is tuned by them.
+# 1e3-1e5 N/m, static forces of 50-150 N, EN 50367's target mean force 0.00097 v^2 + 70 = 169 N
+# at 320 km/h): they reject wrong units and keep the arithmetic far from overflow; no case is
+# tuned by them.
 MAX_MASS_KG = 1000.0
 MAX_STIFFNESS_N_M = 1.0e8
 MAX_DAMPING_N_S_M = 1.0e6
