@@ -114,13 +114,23 @@ def _handlers() -> dict[str, Callable[..., dict[str, Any]]]:
     }
 
 
+class ResourceUnavailable(RuntimeError):
+    """Something the job needs outside it is not there (a Dask cluster): neither the input's
+    fault nor the simulation's, and the same job can succeed once it is back."""
+
+
 def failure_message(exc: Exception, stage: str) -> str:
     """What a user reads when a job fails: the domain's own reason for an input the simulation
-    showed impossible (a ValueError names its field), a numerical failure as such, and for
-    anything else no Python text, only where it happened (the log has the traceback)."""
+    showed impossible (a ValueError names its field), a missing resource as such, a numerical
+    failure as such, and for anything else no Python text, only where it happened (the log has
+    the traceback)."""
     where = f" in the {stage} stage" if stage else ""
     if isinstance(exc, MemberDied):
         return f"{exc}{where}"
+    if isinstance(exc, ResourceUnavailable):
+        return (
+            f"the job could not run{where}: {exc}; nothing is wrong with the input: submit it again once that is fixed"
+        )
     if isinstance(exc, ValueError):
         return f"the input cannot be simulated{where}: {exc}"
     if isinstance(exc, RuntimeError | ArithmeticError | np.linalg.LinAlgError):

@@ -36,6 +36,7 @@ from .pipeline import (
     slack_warning,
     wave_speed_warning,
 )
+from .runner import ResourceUnavailable
 from .schemas import UNIFORM_LAYOUT, AssessmentRequest, StudyRequest
 
 
@@ -139,7 +140,7 @@ class LocalExecutor:
             self.pool.shutdown(wait=True, cancel_futures=True)
 
 
-class DaskUnavailable(RuntimeError):
+class DaskUnavailable(ResourceUnavailable):
     """The Dask scheduler cannot be reached, or no worker is connected to it."""
 
 

@@ -336,6 +336,7 @@ def test_an_unreachable_dask_scheduler_fails_the_job_at_once(tmp_path: Path) -> 
             job_id = c.post("/v1/studies", json=STUDY).json()["id"]
             took, job = wait_job(c, "study", job_id, ("failed", "succeeded"), timeout_s=60)
             assert job["status"] == "failed" and "unreachable" in job["error"] and address in job["error"], job
+            assert "time_step_s" not in job["error"], job  # not a numerical failure
             assert took < DEADLINE_S, took
             print(f"unreachable scheduler: failed {took:.2f} s after submission: {job['error']}")
     finally:
@@ -355,6 +356,7 @@ def test_a_dask_scheduler_without_workers_fails_the_job_within_its_timeout(kind:
                 took, job = wait_job(c, kind, job_id, ("failed", "succeeded"), timeout_s=60)
                 assert job["status"] == "failed", job
                 assert f"no Dask workers connected to {address} within 2 s" in job["error"], job
+                assert job["error"].startswith("the job could not run") and "time_step_s" not in job["error"], job
                 assert took < DEADLINE_S, took
                 print(f"{kind}, scheduler without workers: failed {took:.2f} s after submission: {job['error']}")
         finally:

@@ -26,6 +26,7 @@ from service.app import create_app
 from service.runner import failure_message
 from service.settings import Settings
 from service.store import JobStore, QueueFull
+from service.studies import DaskUnavailable
 
 JSON = {"content-type": "application/json"}
 ONE = '{"train":{"speed_kmh":300},"traffic":{"trains_per_day":1}}'
@@ -205,6 +206,10 @@ def test_a_job_that_fails_says_why_without_python_text() -> None:
     assert physical == (
         "the input cannot be simulated in the droppers stage: catenary: no dropper is stretched in the static state"
     )
+    # a missing cluster is neither the input's fault nor a numerical failure: no time-step hint
+    gone = failure_message(DaskUnavailable("no Dask workers connected to tcp://h:8786 within 3 s"), "catenary")
+    assert gone.startswith("the job could not run in the catenary stage: no Dask workers connected to tcp://h:8786")
+    assert "time_step_s" not in gone and "nothing is wrong with the input" in gone
 
 
 @pytest.mark.slow
