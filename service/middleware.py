@@ -244,6 +244,42 @@ def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
+class _Repeated(dict[str, Any]):
+    """An object of the body that repeats ``key`` (:func:`_mark_duplicates`)."""
+
+    key: str
+
+
+def _mark_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``json.loads`` hook: objects as dicts, the first one repeating a key marked with it."""
+    out: dict[str, Any] = {}
+    repeated = None
+    for key, value in pairs:
+        if key in out and repeated is None:
+            repeated = key
+        out[key] = value
+    if repeated is None:
+        return out
+    marked = _Repeated(out)
+    marked.key = repeated
+    return marked
+
+
+def duplicate_key_loc(body: bytes) -> tuple[str | int, ...]:
+    """Where in a body (known to repeat a key) the first object in document order that repeats
+    one is, and the key: the ``loc`` after "body" (e.g. ("train", "speed_kmh"))."""
+    stack: list[tuple[tuple[str | int, ...], Any]] = [((), json.loads(body, object_pairs_hook=_mark_duplicates))]
+    while stack:
+        path, node = stack.pop()
+        if isinstance(node, _Repeated):
+            return (*path, node.key)
+        children = (
+            list(node.items()) if isinstance(node, dict) else list(enumerate(node)) if isinstance(node, list) else []
+        )
+        stack.extend(((*path, k), v) for k, v in reversed(children))
+    raise AssertionError("no object of the body repeats a key")
+
+
 class DuplicateKey(ValueError):
     def __init__(self, key: str) -> None:
         super().__init__(key)
@@ -303,12 +339,13 @@ class JsonRoute(APIRoute):
                             }
                         ]
                     ) from None
-                except DuplicateKey as exc:
+                except DuplicateKey:
+                    loc = duplicate_key_loc(body)
                     raise RequestValidationError(
                         [
                             {
-                                "loc": ("body", exc.key),
-                                "msg": f"key {exc.key!r} appears twice in one JSON object",
+                                "loc": ("body", *loc),
+                                "msg": f"key {loc[-1]!r} appears twice in one JSON object",
                                 "type": "duplicate_key",
                             }
                         ]

@@ -280,6 +280,27 @@ def test_a_key_given_twice_is_422(client: TestClient) -> None:
     assert detail["loc"] == ["body", "train"] and detail["type"] == "duplicate_key"
     r = client.post("/v1/fatigue", content='{"force_n":[0,100,0],"residue":"half","residue":"drop"}', headers=JSON)
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "residue"]
+    # inside a nested object (and a list): the loc is the field's whole path, as for every 422
+    nested = {
+        "/v1/simulations": (
+            '{"line":{"preset":"en50318-2002"},"train":{"speed_kmh":300,"speed_kmh":250}}',
+            ["train", "speed_kmh"],
+        ),
+        "/v1/fatigue": (
+            '{"force_n":[0,100,0],"curve":"illustrative-dropper-load-k5",'
+            '"mean_stress":{"method":"goodman","method":"gerber"}}',
+            ["mean_stress", "method"],
+        ),
+        "/v1/assessments": (
+            '{"traffic":{"types":[{"name":"a"},{"name":"b","name":"c"}]}}',
+            ["traffic", "types", 1, "name"],
+        ),
+    }
+    for path, (text, loc) in nested.items():
+        r = client.post(path, content=text, headers=JSON)
+        assert r.status_code == 422, (path, r.text)
+        (detail,) = r.json()["detail"]
+        assert detail["loc"] == ["body", *loc] and detail["type"] == "duplicate_key", (path, detail)
 
 
 @pytest.mark.parametrize(
