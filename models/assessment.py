@@ -55,8 +55,8 @@ from .dropper_line import (
 from .dynamics import (
     CatenaryResult,
     SimulationSettings,
+    below_wave_speed,
     cached_model,
-    fastest_wave_speed_m_s,
     simulate,
     window_lengths_m,
 )
@@ -312,29 +312,21 @@ class Assessment:
                 )
         run_in, run_out = edge_spans(self)
         require(run_in + run_out < n, "run_out_spans", f"run-in and run-out leave no span of the {n} spans")
+        for i, t in enumerate(self.traffic):  # below the wave speed, every member too (drawn now, not later)
+            below_wave_speed(self.line, t.train.speed_m_s, f"traffic[{i}].train.speed_m_s", f"train type {t.name!r}")
+            for m in range(self.ensemble.members):
+                below_wave_speed(
+                    self.line,
+                    member_draws(self, i, m).train.speed_m_s,
+                    f"traffic[{i}].speed_sigma_m_s",
+                    f"member {m} of train type {t.name!r} (its timetable speed and speed scatter: lower the scatter)",
+                )
         if self.stepping_window:
             require(
                 self.line.stitch_wire is None,
                 "stepping_window",
                 "not available on a line with stitch wires (the window's edges cut the two main wires only)",
             )
-            c = fastest_wave_speed_m_s(self.line)
-            for i, t in enumerate(self.traffic):
-                require(
-                    t.train.speed_m_s < c,
-                    "stepping_window",
-                    f"needs trains slower than the wires' waves ({c:.1f} m/s); train type {i} ({t.name!r}) runs at "
-                    f"{t.train.speed_m_s:g} m/s",
-                )
-                for m in range(self.ensemble.members):  # the draws are known now: none may fail later
-                    v = member_draws(self, i, m).train.speed_m_s
-                    require(
-                        v < c,
-                        "stepping_window",
-                        f"needs trains slower than the wires' waves ({c:.1f} m/s); member {m} of train type {i} "
-                        f"({t.name!r}) draws {v:g} m/s (its timetable speed and speed scatter): lower the scatter, or "
-                        "run without the window",
-                    )
         elif self.line.stitch_wire is not None:
             for name in ("window_behind_m", "window_ahead_m"):
                 require(

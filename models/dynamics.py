@@ -64,6 +64,23 @@ def fastest_wave_speed_m_s(line: Line) -> float:
     return max(line.messenger.wave_speed_m_s, line.contact.wave_speed_m_s)
 
 
+def below_wave_speed(line: Line, speed_m_s: float, field: str, who: str = "the train") -> None:
+    """``ValueError`` naming ``field`` for a speed at or above the contact wire's wave speed
+    c = sqrt(T / rho): in the load's frame, T w'' - rho w_tt = -F delta(x - v t) has the effective
+    tension T (1 - v^2 / c^2), so the string's deflection under the load grows as
+    1 / (1 - v^2 / c^2) and past c there is no steady response at all; what a run gives there
+    depends on the damping and the mesh, not on the line. EN 50119 keeps the line speed within
+    70 % of c."""
+    c = line.contact.wave_speed_m_s
+    require(
+        speed_m_s < c,
+        field,
+        f"{who} runs at {3.6 * speed_m_s:.1f} km/h ({speed_m_s:.2f} m/s), at or above the contact wire's wave speed "
+        f"sqrt(T / rho) = {3.6 * c:.1f} km/h ({c:.2f} m/s), where the wire's response has no bound (EN 50119 keeps "
+        "the line speed within 70 % of it)",
+    )
+
+
 def window_lengths_m(line: Line, speed_m_s: float) -> tuple[float, float]:
     """The documented stepping window (behind the last pantograph, ahead of the leading one) [m].
 
@@ -224,7 +241,9 @@ class CatenaryResult:
     support_x_m: FloatArray
     support_uplift_m: SteppedRows
     """Contact-wire uplift at every support of the line from its static position without the
-    pantographs (EN 50318's uplift at the steady arm; the wire's design height, 0, to round-off).
+    pantographs (EN 50318's uplift at the steady arm; the wire's design height, 0, to round-off):
+    its n_spans + 1 supports, or the n_spans - 1 inside it with ``anchor_spans=0``, whose end
+    supports are the wires' pinned ends, held rigidly (``support_x_m`` says which).
 
     Shape (n_supports, n_steps).
     """
@@ -239,16 +258,6 @@ class CatenaryResult:
             value = getattr(self, name)
             if not isinstance(value, SteppedRows):
                 object.__setattr__(self, name, SteppedRows.from_dense(value))
-
-    def dropper_end_motion(self, index: int) -> dict[str, FloatArray]:
-        """The motion of one dropper's ends (input of the multibody dropper model)."""
-        return {
-            "time_s": self.time_s,
-            "top_height_m": self.mw_height_m[index],
-            "top_velocity_m_s": self.mw_velocity_m_s[index],
-            "bottom_height_m": self.cw_height_m[index],
-            "bottom_velocity_m_s": self.cw_velocity_m_s[index],
-        }
 
 
 def _dropper_force(k_d: float, x_mw: FloatArray, x_cw: FloatArray, rest_m: FloatArray) -> FloatArray:
@@ -290,6 +299,9 @@ def simulate(
         isinstance(settings, SimulationSettings),
         "settings",
         f"must be a SimulationSettings or None, got {type(settings).__name__}",
+    )
+    below_wave_speed(
+        line_or_model.line if isinstance(line_or_model, CatenaryModel) else line_or_model, train.speed_m_s, "speed_m_s"
     )
     t0 = time.perf_counter()
     if isinstance(line_or_model, CatenaryModel):
@@ -441,4 +453,12 @@ def _initial_static(
     return x
 
 
-__all__ = ["CatenaryResult", "SimulationSettings", "cached_model", "quiet_front", "section_settings", "simulate"]
+__all__ = [
+    "CatenaryResult",
+    "SimulationSettings",
+    "below_wave_speed",
+    "cached_model",
+    "quiet_front",
+    "section_settings",
+    "simulate",
+]

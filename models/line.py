@@ -232,7 +232,9 @@ class Line:
     ``anchor_spans`` extra spans with droppers are modelled beyond each end of the line (copies
     of its first and last span); past them both wires are ``end_condition``: ``"pinned"`` (held) or
     ``"absorbing"`` (the static reaction held as a constant force plus a dashpot of the string's
-    impedance sqrt(T rho), which absorbs transverse waves).
+    impedance sqrt(T rho), which absorbs transverse waves). With ``anchor_spans=0`` the line's two
+    end supports are the wires' pinned ends (held rigidly: no steady arm, no uplift history), so
+    that needs ``"pinned"``.
     """
 
     n_spans: int
@@ -325,6 +327,12 @@ class Line:
             self.end_condition in ("pinned", "absorbing"),
             "end_condition",
             f"must be 'pinned' or 'absorbing', got {self.end_condition!r}",
+        )
+        require(
+            self.anchor_spans > 0 or self.end_condition == "pinned",
+            "anchor_spans",
+            "must be at least 1 with end_condition 'absorbing': without anchor spans the line's end supports are "
+            "the wires' ends, and an absorbing end (a constant force and a dashpot) holds nothing up there",
         )
         require_non_negative(self.rayleigh_alpha_1_s, "rayleigh_alpha_1_s")
         require_at_most(self.rayleigh_alpha_1_s, MAX_RAYLEIGH_ALPHA_1_S, "rayleigh_alpha_1_s", OVERDAMPED)

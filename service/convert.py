@@ -26,7 +26,7 @@ from models.assessment import (
     select_droppers,
 )
 from models.catenary import build_model
-from models.dynamics import SimulationSettings, window_lengths_m
+from models.dynamics import SimulationSettings, below_wave_speed, window_lengths_m
 from models.en50318 import IDEAL_20_HZ, ContactForceFilter
 from models.line import Line, Span, SteadyArm, StitchWire, Wire
 from models.pantograph import Pantograph, Train
@@ -513,7 +513,12 @@ def _assessment_loc(loc: Loc) -> Loc:
     if loc and loc[0] == "days_per_year":
         return ("traffic", "days_per_year")
     if loc and loc[0] == "traffic":
-        return ("traffic", "types", *loc[1:])
+        rest = loc[1:]
+        if rest[1:] == ("train", "speed_m_s"):  # the request's units
+            rest = (*rest[:2], "speed_kmh")
+        elif rest[1:] == ("speed_sigma_m_s",):
+            rest = (rest[0], "train", "speed_sigma_kmh")
+        return ("traffic", "types", *rest)
     return loc
 
 
@@ -567,6 +572,8 @@ def simulation_from_request(req: SimulationRequest) -> Simulation:
     modelled wire)."""
     line = line_from_spec(req.line)
     train = train_from_spec(req.train)
+    with at(("train",), lambda loc: ("speed_kmh",)):
+        below_wave_speed(line, train.speed_m_s, "speed_m_s")
     opts = req.options
     with at(("options",), lambda loc: loc if loc else ()):
         SimulationSettings(time_step_s=opts.time_step_s, element_length_m=opts.element_length_m)

@@ -258,11 +258,13 @@ class LineSpec(Strict):
     steady_arm: SteadyArmSpec | None = Field(
         None, description="The steady arm at every support (default: the preset's, or a 1 kg hinged arm)"
     )
-    mw_support_stiffness_n_m: (
-        Annotated[float, Field(gt=0, le=ml.MAX_SUPPORT_STIFFNESS_N_M)] | Literal["rigid"] | None
-    ) = Field(None, description="Vertical stiffness of the messenger support [N/m], or 'rigid'")
+    mw_support_stiffness_n_m: SupportStiffness | Literal["rigid"] | None = Field(
+        None, description="Vertical stiffness of the messenger support [N/m], or 'rigid'"
+    )
     anchor_spans: Annotated[int, Field(ge=0, le=5), BeforeValidator(integral_float_to_int)] | None = Field(
-        None, description="Extra spans modelled beyond each end"
+        None,
+        description="Extra spans modelled beyond each end (at least 1 with end_condition 'absorbing'; with 0 "
+        "the line's end supports are the wires' pinned ends)",
     )
     end_condition: Literal["pinned", "absorbing"] | None = Field(None, description="Wires past the anchor spans")
     rayleigh_alpha_1_s: float | None = Field(
@@ -384,7 +386,8 @@ class SimulationTrainSpec(Strict):
         description="Timetable speed [km/h]. The passage, (the line's length + the last pantograph's position) / "
         "speed, must last at most the server's DROPPERLIFE_MAX_SIMULATED_S (120 s by default: at least 18 km/h on "
         "the 600 m reference line) in at most DROPPERLIFE_MAX_TIME_STEPS time steps (400,000); beyond, a 422 "
-        "names the limit",
+        "names the limit. It must be below the contact wire's wave speed sqrt(T / rho) (438 km/h on the "
+        "reference line; 422 otherwise); beyond 70 % of it (EN 50119) the result carries a warning",
     )
     pantographs: list[PantographSpec] = Field(
         default_factory=lambda: [PantographSpec()],

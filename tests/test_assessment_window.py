@@ -23,7 +23,7 @@ from models.assessment import (
     passage_row,
     run_member,
 )
-from models.dynamics import SimulationSettings, fastest_wave_speed_m_s, window_lengths_m
+from models.dynamics import SimulationSettings, fastest_wave_speed_m_s, simulate, window_lengths_m
 from models.elasticity import comparison_lines
 from models.pantograph import Train
 from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
@@ -74,19 +74,29 @@ def test_on_a_line_shorter_than_the_window_the_assessment_is_the_full_lines() ->
     np.testing.assert_array_equal(win.max_force_n, full.max_force_n)
 
 
-def test_the_window_is_refused_on_a_stitched_line_and_for_a_train_faster_than_the_waves() -> None:
+def test_the_window_is_refused_on_a_stitched_line_and_any_run_for_a_train_at_the_wave_speed() -> None:
+    """At or above the contact wire's wave speed sqrt(T / rho) the string's response has no bound:
+    refused with and without the window (it ran before without it, to 59 % contact loss at 600
+    km/h), and so is a timetable speed below it whose members' drawn speeds reach it (at once,
+    not in member k); just below it, a run is accepted."""
     _, stitched = comparison_lines(4)
     with pytest.raises(ValueError, match=r"^stepping_window: not available on a line with stitch wires"):
         dataclasses.replace(_assessment(4, True), line=stitched)
-    c = fastest_wave_speed_m_s(EN50318_LINE)
+    c = EN50318_LINE.contact.wave_speed_m_s
+    assert c <= fastest_wave_speed_m_s(EN50318_LINE)
     fast = TrainType("fast", Train.single(1.01 * c, EN50318_PANTOGRAPH), 10.0)
-    with pytest.raises(ValueError, match=r"^stepping_window: needs trains slower than the wires' waves"):
-        dataclasses.replace(_assessment(4, True), traffic=(fast,))
-    dataclasses.replace(_assessment(4, False), traffic=(fast,))  # without the window: the model's own limits
-    # a timetable speed below c whose members' drawn speeds reach it: refused now, not in member k
+    for window in (True, False):
+        with pytest.raises(
+            ValueError, match=r"^traffic\[0\]\.train\.speed_m_s: train type 'fast' runs at 442\.6 km/h .* 438\.2 km/h"
+        ):
+            dataclasses.replace(_assessment(4, window), traffic=(fast,))
+    with pytest.raises(ValueError, match=r"^speed_m_s: the train runs at .* at or above the contact wire's wave speed"):
+        simulate(EN50318_LINE, fast.train)
     close = TrainType("close", Train.single(0.99 * c, EN50318_PANTOGRAPH), 10.0, speed_sigma_m_s=0.05 * c)
-    with pytest.raises(ValueError, match=r"^stepping_window: .* member \d+ of train type 0 \('close'\) draws"):
+    with pytest.raises(ValueError, match=r"^traffic\[0\]\.speed_sigma_m_s: member \d+ of train type 'close'"):
         dataclasses.replace(_assessment(4, True), traffic=(close,), ensemble=Ensemble(members=32))
+    below = TrainType("below", Train.single(0.99 * c, EN50318_PANTOGRAPH), 10.0, speed_sigma_m_s=0.0)
+    dataclasses.replace(_assessment(4, False), traffic=(below,))
 
 
 def test_settings_a_stitched_line_or_the_line_cannot_take_are_refused_at_once() -> None:

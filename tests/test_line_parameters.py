@@ -49,6 +49,9 @@ def test_wire(kwargs: dict[str, float], field: str) -> None:
         ({"anchor_spans": 10**9}, "anchor_spans"),
         ({"anchor_spans": True}, "anchor_spans"),
         ({"end_condition": "free"}, "end_condition"),
+        ({"anchor_spans": 0, "end_condition": "absorbing"}, "^anchor_spans: must be at least 1 with end_condition"),
+        ({"anchor_spans": 0}, None),  # the wires' pinned ends are the line's end supports
+        ({"anchor_spans": 1, "end_condition": "absorbing"}, None),
         ({"rayleigh_alpha_1_s": -1.0}, "rayleigh_alpha_1_s"),
         ({"rayleigh_beta_s": -1e-4}, "rayleigh_beta_s"),
         # types: named, not an AttributeError deep in the model

@@ -715,3 +715,76 @@ def test_train_type_names_that_look_alike_or_hold_control_characters_are_422(
     r = client.post("/v1/assessments", json={"line": {"n_spans": 3}, "traffic": {"types": types}})
     assert r.status_code == 422, r.text
     assert r.json()["detail"][0]["loc"] == loc
+
+
+def test_a_speed_at_the_contact_wires_wave_speed_is_422_at_the_speed(client: TestClient) -> None:
+    """438.2 km/h on the EN 50318 line (sqrt(20 kN / 1.35 kg/m)): a simulation, an assessment
+    (its one train, a mix's type whose drawn members reach it) and a study speed (on the base
+    line, and on a softer variant whose wave speed is lower, 379.5 km/h) answer 422 at the field
+    the user sent in km/h; they were accepted and ran to unbounded uplift before."""
+    pantographs = [{"model": "en50318-2002", "position_m": 0}]
+    line = {"preset": "en50318-2002"}
+    curve = {"curve": "illustrative-dropper-load-k5"}
+    cases = [
+        (
+            "/v1/simulations",
+            {"line": line, "train": {"speed_kmh": 450, "pantographs": pantographs}},
+            ["train", "speed_kmh"],
+        ),
+        (
+            "/v1/assessments",
+            {
+                "line": line,
+                "train": {"speed_kmh": 450, "pantographs": pantographs},
+                "traffic": {"trains_per_day": 9},
+                "fatigue": curve,
+            },
+            ["train", "speed_kmh"],
+        ),
+        (
+            "/v1/assessments",
+            {
+                "line": line,
+                "traffic": {
+                    "types": [
+                        {"name": "a", "trains_per_day": 1, "train": {"speed_kmh": 300, "pantographs": pantographs}},
+                        {
+                            "name": "b",
+                            "trains_per_day": 1,
+                            "train": {"speed_kmh": 437, "speed_sigma_kmh": 5, "pantographs": pantographs},
+                        },
+                    ]
+                },
+                "fatigue": curve,
+            },
+            ["traffic", "types", 1, "train", "speed_sigma_kmh"],
+        ),
+        (
+            "/v1/studies",
+            {
+                "line": line,
+                "train": {"pantographs": [{"model": "en50318-2002"}]},
+                "speeds_kmh": [300, 450],
+                "traffic": {"trains_per_day": 9},
+            },
+            ["speeds_kmh", 1],
+        ),
+        (
+            "/v1/studies",
+            {
+                "line": line,
+                "train": {"pantographs": [{"model": "en50318-2002"}]},
+                "speeds_kmh": [300, 400],
+                "variants": [{"name": "soft", "line": {"contact": {"tension_n": 15000}}}],
+                "traffic": {"trains_per_day": 9},
+            },
+            ["speeds_kmh", 1],
+        ),
+    ]
+    for path, body, loc in cases:
+        r = client.post(path, json=body)
+        assert r.status_code == 422, (path, r.text)
+        (detail,) = r.json()["detail"]
+        assert detail["loc"] == ["body", *loc], (path, detail)
+        assert "at or above the contact wire's wave speed sqrt(T / rho)" in detail["msg"], detail
+    assert "on variant 'soft'" in detail["msg"] and "379.5 km/h" in detail["msg"]

@@ -51,7 +51,7 @@ def create_study(
     built: set[str] = set()
     runs = 0
     base_ids: tuple[str, ...] | None = None
-    for name, _, case in case_requests(req):
+    for name, speed, case in case_requests(req):
         prefix: tuple[str | int, ...] = () if name == "base" else ("variants", names.index(name))
         try:
             a = assessment_from_request(case)
@@ -59,6 +59,9 @@ def create_study(
             if name not in built:
                 check_statics(a.line, a.settings.element_length_m, case.line)
         except SpecError as exc:
+            if exc.loc == ("train", "speed_kmh"):  # a speed of the study: on the base line or a variant's
+                on = "" if name == "base" else f"on variant {name!r}: "
+                raise SpecError(("speeds_kmh", req.speeds_kmh.index(speed)), on + exc.msg, exc.kind) from exc
             raise SpecError((*prefix, *exc.loc), exc.msg, exc.kind) from exc
         runs += a.ensemble.members * len(a.traffic)
         if name in built:  # the speeds of a line share its droppers
