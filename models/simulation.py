@@ -24,10 +24,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 from .dynamics import CatenaryResult, SimulationSettings, simulate
 from .en50318 import IDEAL_20_HZ, ContactForceFilter, ContactStatistics, evaluate
-from .line import Line, require
+from .line import Line, is_real, require
 from .pantograph import Train
 
 Section = tuple[float, float]
@@ -48,12 +51,26 @@ def spans_section_m(line: Line, spans: tuple[int, int] | None = None) -> Section
     return supports[first - 1], supports[last]
 
 
+def _is_pair(section: Any) -> bool:
+    """Whether ``section`` is two real numbers (a tuple, list or array)."""
+    try:
+        return np.shape(section) == (2,) and all(is_real(v) for v in section)
+    except (ValueError, TypeError):  # ragged
+        return False
+
+
 def check_sections(line: Line, sections: Sequence[Section]) -> tuple[Section, ...]:
     """The sections as floats; ``ValueError("sections[i]: ...")`` for one that does not lie on
     the line (0 to its length), whose start is not before its end, or shorter than
     ``MIN_SECTION_M``."""
     out = []
-    for i, (start, end) in enumerate(sections):
+    for i, section in enumerate(sections):
+        require(
+            _is_pair(section),
+            f"sections[{i}]",
+            f"must be a (start, end) pair of positions [m], got {section!r}",
+        )
+        start, end = section
         require(start < end, f"sections[{i}]", f"start must be before end, got [{start:g}, {end:g}] m")
         require(
             end - start >= MIN_SECTION_M,
@@ -82,10 +99,6 @@ class SimulationResult:
     sections_m: tuple[Section, ...]
     statistics: tuple[tuple[ContactStatistics, ...], ...]
     force_filter: ContactForceFilter = IDEAL_20_HZ
-
-    @property
-    def n_pantographs(self) -> int:
-        return len(self.statistics)
 
     def table(self) -> list[dict[str, float | int | list[float]]]:
         """One row per pantograph and section: ``pantograph``, ``section_m``, the statistics and
@@ -132,6 +145,14 @@ def run_simulation(
     20 Hz low-pass of EN 50318:2002, a Butterworth of any order and phase, or none).
     """
     chosen = check_sections(line, [spans_section_m(line)] if sections is None else sections)
+    run_from, run_to = (SimulationSettings() if settings is None else settings).run_window_m(line)
+    for i, (start, end) in enumerate(chosen):  # the pantographs all run over [run_from, run_to]
+        require(
+            run_from <= start and end <= run_to,
+            f"sections[{i}]",
+            f"[{start:g}, {end:g}] m must lie in the run, settings.run_from_m to run_to_m = "
+            f"[{run_from:g}, {run_to:g}] m, so that every pantograph runs over it",
+        )
     chosen_filter = IDEAL_20_HZ if force_filter is None else force_filter
     result = simulate(line, train, settings, progress=progress)
     stats = statistics(result, chosen, chosen_filter)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import pytest
 
-from models.dynamics import simulate
+from models import simulation as simulation_module
+from models.dynamics import SimulationSettings, simulate
 from models.en50318 import check_ranges, evaluate, reference_section_m, run_reference
 from models.pantograph import Train
 from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
@@ -52,10 +54,12 @@ def test_every_pantograph_and_section_equals_simulate_plus_evaluate() -> None:
         ([(0.0, 60.0), (200.0, 250.0)], "sections[1]: must lie on the line, 0 to 240 m"),
         ([(-1.0, 60.0)], "sections[0]: must lie on the line"),
         ([], "sections: at least one section"),
+        ([(0.0, 50.0, 60.0)], "sections[0]: must be a (start, end) pair of positions [m], got (0.0, 50.0, 60.0)"),
+        ([(0.0, "60")], "sections[0]: must be a (start, end) pair"),
     ],
 )
 def test_a_section_off_the_line_or_backwards_names_itself(sections: list[tuple[float, float]], message: str) -> None:
-    with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
+    with pytest.raises(ValueError, match=re.escape(message)):
         check_sections(SHORT, sections)
 
 
@@ -64,3 +68,21 @@ def test_spans_give_their_section() -> None:
     assert spans_section_m(dataclasses.replace(SHORT, n_spans=1)) == (0.0, 60.0)
     with pytest.raises(ValueError, match="spans: must satisfy"):
         spans_section_m(SHORT, (3, 5))
+
+
+@pytest.mark.parametrize(
+    ("settings", "run"),
+    [(SimulationSettings(run_from_m=150.0), "[150, 240]"), (SimulationSettings(run_to_m=100.0), "[0, 100]")],
+)
+def test_a_section_outside_the_run_is_refused_before_anything_is_simulated(
+    settings: SimulationSettings, run: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The pantographs all run over [run_from_m, run_to_m]; a section beyond it was found only
+    after the whole passage, naming ``section_m``, which run_simulation has not."""
+
+    def not_called(*args: object, **kwargs: object) -> None:
+        raise AssertionError("simulated")
+
+    monkeypatch.setattr(simulation_module, "simulate", not_called)
+    with pytest.raises(ValueError, match=r"^sections\[0\]: \[60, 180\] m must lie in the run, .* = " + re.escape(run)):
+        run_simulation(SHORT, Train.single(80.0, EN50318_PANTOGRAPH), settings, sections=[(60.0, 180.0)])
