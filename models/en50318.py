@@ -300,6 +300,7 @@ def report(speed_kmh: int, settings: SimulationSettings | None = None) -> dict[s
         "speed_kmh": speed_kmh,
         "statistics": {k: round(v, 3) for k, v in stats.as_dict().items()},
         "ranges": {k: list(v) for k, v in REFERENCE_RANGES[speed_kmh].items()},
+        "within": passed,
         "pass": all(passed.values()),
         "wall_s": round(wall, 3),
     }
@@ -327,7 +328,7 @@ def format_table(rep: dict[str, object]) -> str:
     ]
     for k in STATISTICS:
         lo, hi = ranges[k]
-        ok = lo <= round(stats[k], 1) <= hi
+        ok = bool(rep["within"][k])  # type: ignore[index]
         lines.append(f"{_LABELS[k]:38s} {stats[k]:9.1f} {f'{lo:g} - {hi:g}':>15s}  {'yes' if ok else 'NO'}")
     lines.append(f"result: {'PASS' if rep['pass'] else 'FAIL'}   (wall {rep['wall_s']:.2f} s)")
     return "\n".join(lines)

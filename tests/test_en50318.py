@@ -16,6 +16,7 @@ from models.en50318 import (
     ContactStatistics,
     check_ranges,
     evaluate,
+    format_table,
     ideal_lowpass,
     reference_section_m,
     run_reference,
@@ -182,3 +183,22 @@ def test_check_ranges_fails_just_outside_each_bound_and_passes_just_inside(speed
             got = check_ranges(ContactStatistics(**{**middle, k: value}), speed)
             assert got[k] is inside, (k, value)
             assert all(v for name, v in got.items() if name != k)
+
+
+def test_the_table_flags_each_statistic_as_the_check_does() -> None:
+    """A row's ok flag is the check's verdict on that statistic, not a rounded re-check: sigma
+    31.04 N at 250 km/h (range 26-31 N) is flagged NO in its row and fails the result line."""
+    ranges = REFERENCE_RANGES[250]
+    stats = {k: 0.5 * (lo + hi) for k, (lo, hi) in ranges.items()} | {"std_n": 31.04}
+    within = check_ranges(ContactStatistics(**stats), 250)
+    rep = {
+        "speed_kmh": 250,
+        "statistics": stats,
+        "ranges": ranges,
+        "within": within,
+        "pass": all(within.values()),
+        "wall_s": 0.1,
+    }
+    rows = {line[:38].strip(): line.split()[-1] for line in format_table(rep).splitlines()[2:-1]}
+    assert rows["standard deviation [N]"] == "NO" and list(rows.values()).count("NO") == 1
+    assert format_table(rep).splitlines()[-1].startswith("result: FAIL")
