@@ -135,11 +135,6 @@ class DropperResult:
         assert isinstance(extremes, np.ndarray)
         return np.asarray(extremes[dropper, : int(self.n_samples[dropper])]).reshape(-1)
 
-    def peak_force_n(self) -> FloatArray:
-        """Largest axial force at either end of every dropper over every step."""
-        top = np.nanmax(self.top_force_extremes_n, axis=(1, 2))
-        return np.maximum(top, np.nanmax(self.bottom_force_extremes_n, axis=(1, 2)))
-
 
 # --------------------------------------------------------------------------------------------
 # One chain's parameters for the compiled kernel
@@ -245,11 +240,6 @@ class ChainKernel:
     def angles_rad(self) -> FloatArray:
         """(n_droppers, n + 1): the hinges' turning angles as the stepping tracks them."""
         return np.array([w[WORK.index("phi")][: self.n + 1] for w in self._work])
-
-    def kinetic_energy(self) -> FloatArray:
-        """Kinetic energy from the half-step velocity u/dt (n_droppers,)."""
-        v2 = (self.u.real**2 + self.u.imag**2) / self.dt**2
-        return 0.5 * np.sum(self.chain.node_mass * v2, axis=1)
 
 
 def output_layout(dt: float, n_steps: int, settings: ChainSettings) -> tuple[int, int, int, int]:

@@ -13,8 +13,7 @@ Reference state (:attr:`Pantograph.force_reference`): by default the springs are
 pantograph is in equilibrium with the contact force equal to the static force when its head
 touches the contact wire at the wire's design height (0 m); moving the head up by u then lowers
 the static force by ``k_roof * u`` (EN 50318:2002 does not say where the frame spring is relaxed;
-this moves the mean contact force by about 1.4 N on the reference line, -1.3 N as computed:
-docs/catenary.md). With ``"start"`` the
+this moves the mean contact force by about 1.3 N on the reference line, docs/catenary.md). With ``"start"`` the
 springs are set so that the static contact force at the pantograph's start, in the coupled
 static equilibrium with the wire, is the given static force plus the aerodynamic part.
 """
@@ -37,11 +36,11 @@ MAX_MASS_KG = 1000.0
 MAX_STIFFNESS_N_M = 1.0e8
 MAX_DAMPING_N_S_M = 1.0e6
 MAX_UPLIFT_N = 1000.0
+"""Largest static force, aerodynamic term or mean uplift (static + aerodynamic) at the speed."""
 MAX_SPEED_M_S = 250.0
 """900 km/h: above any train run on a catenary (the record, 574.8 km/h, is 160 m/s)."""
 MAX_OFFSET_M = 2000.0
 """The longest distance between two pantographs of one train (a double unit: about 200 m)."""
-"""Largest static force, aerodynamic term or mean uplift (static + aerodynamic) at the speed."""
 PLAUSIBLE = "beyond any pantograph built; check the units"
 
 

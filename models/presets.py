@@ -102,5 +102,3 @@ ILLUSTRATIVE_3MASS_PANTOGRAPH_PROVENANCE: dict[str, Provenance] = {
         "not verified against a source here: use it to exercise the 3-mass model, not for design",
     )
 }
-
-CONTACT_STIFFNESS_PROVENANCE = Provenance("customary", "one-sided penalty spring of 50,000 N/m")

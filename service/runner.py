@@ -101,9 +101,6 @@ class Progress:
         return dict(self.timings)
 
 
-JobHandler = Callable[[JobStore, Any, Progress], dict[str, Any]]
-
-
 def _handlers() -> dict[str, Callable[..., dict[str, Any]]]:
     from . import pipeline, simulations, studies
 

@@ -26,21 +26,6 @@ from .convert import Simulation, simulation_from_request
 from .pipeline import ARRAYS, finite_or_none, wave_speed_warning
 from .schemas import SimulationRequest
 
-CONTACT_ARRAYS = ("time_s", "pantograph_position_m", "contact_force_n", "support_x_m")
-"""Stored with every simulation (the contact-force history and plot)."""
-HISTORY_ARRAYS = (
-    "support_uplift_m",
-    "dropper_id",
-    "dropper_span",
-    "dropper_x_m",
-    "dropper_force_n",
-    "mw_height_m",
-    "mw_velocity_m_s",
-    "cw_height_m",
-    "cw_velocity_m_s",
-)
-"""Stored with ``options.histories``."""
-
 
 def stored_histories(arrays: dict[str, Any] | list[str]) -> list[str]:
     """The history names the stored arrays hold."""

@@ -58,8 +58,6 @@ ADD_STAGES = (
 )
 """A succeeded job's stage times added to the running totals (which a purge leaves alone)."""
 
-ACTIVE = ("queued", "running")
-
 
 @dataclass(frozen=True)
 class JobRecord:
