@@ -1,7 +1,7 @@
 """How good the life's 95 % interval is: its coverage on synthetic member damages (docs/lives.md,
 *How good the interval is*).
 
-Run from the repository root: ``python bench/interval_coverage.py [--ensembles 20000] [--seed 1]``.
+Run from the repository root: ``python bench/interval_coverage.py [--ensembles 100000] [--seed 1]`` (about 90 s).
 
 Calls :func:`fatigue.ensemble.ensemble_lives` on ensembles of K member damages per passage whose
 true mean is 1e-6 (true life 100 years at 1e4 passages a year) and counts the share of ensembles
@@ -16,7 +16,7 @@ interval's lower end, or above its upper end), the median over ensembles of the 
 over the true life, and the share of intervals whose upper end is infinite.
 
 Deterministic for a seed; the Monte Carlo error of a coverage near 0.95 is sqrt(0.95 0.05 / N),
-0.15 points at N = 20 000 ensembles.
+0.07 points at the default N = 100 000 ensembles.
 """
 
 from __future__ import annotations
@@ -97,7 +97,7 @@ def cell(
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--ensembles", type=int, default=20_000, help="ensembles a cell")
+    parser.add_argument("--ensembles", type=int, default=100_000, help="ensembles a cell")
     parser.add_argument("--per-call", type=int, default=10, help="ensembles sharing a control draw")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()

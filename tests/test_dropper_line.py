@@ -244,3 +244,34 @@ def test_the_stiffness_is_the_fems_with_the_pantograph_on_the_wire_from_the_star
     settings = SimulationSettings(pantograph_start="all_on_wire", run_from_m=30.0)
     cat = simulate(line, Train.single(300 / 3.6, EN50318_PANTOGRAPH), settings)
     assert infer_dropper_stiffness_n_m(cat) == pytest.approx(line.dropper_stiffness_n_m, rel=1e-9)
+
+
+def test_the_ambient_sideways_state_is_a_first_mode_swing_of_the_taut_dropper() -> None:
+    """sideways_m = (a, b): at the window's start the dropper is displaced a sin(pi s / L) and
+    moves b omega_1 sin(pi s / L). Against the same run without it (the difference of the two
+    is the swing, the motion being linear at 1e-3 m): the start shape is a sin(pi s / L); the
+    displaced dropper swings as a cos(omega t), which gives the omega it swings at; the moving
+    one starts at b omega and reaches b sin(omega t), so b is the mode's velocity amplitude in
+    position units (the velocity term dropped or mis-scaled would fail both)."""
+    line = dataclasses.replace(EN50318_LINE, n_spans=3)
+    cat = simulate(line, Train.single(250 / 3.6, EN50318_PANTOGRAPH))
+    settings = ChainSettings(lateral_step_s=1e-4, output_step_s=1e-4)
+    d, a, b, t_end = 9, 1e-3, 1e-3, 5e-3
+
+    def swing(state: list[float]) -> tuple[np.ndarray, np.ndarray]:
+        run = simulate_line(cat, [d], clamps=line, settings=settings, sideways_m=[state])
+        return run.lateral_time_s[0] - run.lateral_time_s[0, 0], run.lateral_m[0] - rest.lateral_m[0]
+
+    rest = simulate_line(cat, [d], clamps=line, settings=settings)
+    t, displaced = swing([a, 0.0])
+    n = displaced.shape[1] - 1
+    np.testing.assert_allclose(displaced[0], a * np.sin(np.pi * np.arange(n + 1) / n), atol=1e-12)
+    mid = n // 2
+    omega = float(np.arccos(np.interp(t_end, t, displaced[:, mid]) / a) / t_end)
+    assert 40.0 < omega < 120.0  # the first mode of a ~1 m dropper at 35-75 N: 60-90 rad/s
+    quarter = t < t_end
+    np.testing.assert_allclose(displaced[quarter, mid], a * np.cos(omega * t[quarter]), atol=0.02 * a)
+    t, moving = swing([0.0, b])
+    assert np.abs(moving[0]).max() < 1e-15
+    assert (moving[1, mid] - moving[0, mid]) / t[1] == pytest.approx(b * omega, rel=0.02)
+    np.testing.assert_allclose(moving[quarter, mid], b * np.sin(omega * t[quarter]), atol=0.02 * b)

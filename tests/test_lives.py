@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from fatigue import preset_curve
+from fatigue.ensemble import mean_se_dof
 from models.assessment import (
     Assessment,
     Ensemble,
@@ -21,6 +22,7 @@ from models.assessment import (
     member_draws,
     member_pool,
     run_member,
+    summarise,
 )
 from models.dynamics import simulate
 from models.pantograph import Train
@@ -65,6 +67,9 @@ def test_draws_depend_on_the_seed_the_type_and_the_member_only() -> None:
     assert member_draws(other_seed, 1, 2).train.speed_m_s != d.train.speed_m_s
     forces = [p.static_force_n for p in d.train.pantographs]
     assert forces[0] != forces[1] and all(abs(f / 120.0 - 1) < 0.3 for f in forces)
+    drawn = np.array([[p.static_force_n for p in member_draws(a, 1, k).train.pantographs] for k in range(400)])
+    assert (drawn / 120.0).std() == pytest.approx(DOUBLE.static_force_sigma, rel=0.15)  # each pantograph its own
+    assert abs(np.corrcoef(drawn.T)[0, 1]) < 0.15
     assert abs(d.train.speed_m_s * 3.6 - 280) < 10 and d.ambient_m.shape == (36, 2)
     # the members' scatter follows the stated distributions (many draws)
     speeds = np.array([member_draws(a, 0, k).train.speed_m_s for k in range(400)]) * 3.6
@@ -263,3 +268,31 @@ def test_a_fatigue_error_on_a_droppers_loads_names_the_assessments_field_and_the
     a = dataclasses.replace(small(SINGLE, members=2), fatigue=goodman, dropper_ids=("2-1",))
     with pytest.raises(ValueError, match=r"^fatigue\.mean_stress\.ultimate: .*\(dropper 2-1, top clamp\)$"):
         run_member(a, 0, 0)
+
+
+def test_the_lives_use_the_speed_as_control_and_the_safety_factors() -> None:
+    """Four members of a type with speed scatter only: the damage is regressed on the drawn
+    speed (p = 1), so each dropper's error has K - 2 = 2 degrees of freedom where the
+    regression is used and equals mean_se_dof of the members' damages at the critical end; a
+    life factor of 2 halves every life; a load factor f gives what the curve with its knee
+    amplitude divided by f gives with the loads as they are (the same damage, another route)."""
+    a = small(SINGLE, members=4)
+    res = assess(a, workers=2)
+    pick = np.arange(res.lives.critical_end.size)
+    damage = np.array([m.damage for m in res.members[0]])[:, pick, res.lives.critical_end]
+    controls = np.array([m.controls for m in res.members[0]])
+    assert controls.shape == (4, 1)
+    mu, se, nu = mean_se_dof(damage, controls)
+    np.testing.assert_allclose(res.lives.damage_per_passage_se[0], se, rtol=1e-12)
+    np.testing.assert_allclose(res.lives.damage_per_passage[0], np.maximum(mu, 0.0), rtol=1e-12)
+    assert np.array_equal(res.lives.damage_per_year_dof, nu) and np.count_nonzero(nu == 2.0) > nu.size // 2
+    twice = summarise(dataclasses.replace(a, fatigue=dataclasses.replace(CURVE, safety_factor_life=2.0)), res.members)
+    np.testing.assert_allclose(twice.lives.life_years, res.lives.life_years / 2.0, rtol=1e-12)
+    two = small(SINGLE, members=2)
+    factored = assess(dataclasses.replace(two, fatigue=dataclasses.replace(CURVE, safety_factor_load=1.2)), workers=2)
+    lower_knee = dataclasses.replace(CURVE.curve, knee_amplitude=CURVE.curve.knee_amplitude / 1.2)
+    moved = assess(dataclasses.replace(two, fatigue=dataclasses.replace(CURVE, curve=lower_knee)), workers=2)
+    plain = assess(two, workers=2)
+    np.testing.assert_allclose(factored.member_damage(), moved.member_damage(), rtol=1e-9)
+    ratio = factored.member_damage()[plain.member_damage() > 0] / plain.member_damage()[plain.member_damage() > 0]
+    assert ratio.min() >= 1.2**5 * (1 - 1e-9)  # at least the slope above the knee, k = 5

@@ -351,6 +351,28 @@ def test_bending_from_coarse_chains_is_flagged() -> None:
     assert not any("bending damage" in w for w in warnings_for({"curve": "illustrative-dropper-load-k5"}, 30))
 
 
+def test_the_scatter_inputs_reach_the_train_types_in_si_units() -> None:
+    """speed_sigma_kmh and static_force_sigma_pct as the domain takes them (m/s, a fraction),
+    for the one-train form and a mix's type; the default speed scatter where none is given."""
+    from models.assessment import default_speed_sigma_m_s
+    from service.convert import assessment_from_request
+    from service.schemas import AssessmentRequest
+
+    train = {"speed_kmh": 300, "speed_sigma_kmh": 2.0, "static_force_sigma_pct": 5.0}
+    one = assessment_from_request(AssessmentRequest.model_validate({"train": train, "traffic": {"trains_per_day": 7}}))
+    (tt,) = one.traffic
+    assert tt.speed_sigma_m_s == pytest.approx(2.0 / 3.6, rel=1e-12) and tt.static_force_sigma == pytest.approx(0.05)
+    mix = {
+        "types": [
+            {"name": "a", "trains_per_day": 3, "train": train},
+            {"name": "b", "trains_per_day": 4, "train": {"speed_kmh": 250}},
+        ]
+    }
+    a, b = assessment_from_request(AssessmentRequest.model_validate({"traffic": mix})).traffic
+    assert a.speed_sigma_m_s == pytest.approx(2.0 / 3.6, rel=1e-12) and a.static_force_sigma == pytest.approx(0.05)
+    assert b.speed_sigma_m_s == default_speed_sigma_m_s(250 / 3.6) and b.static_force_sigma == 0.0
+
+
 def test_the_one_train_request_is_a_one_type_mix() -> None:
     """The old request shape (train + traffic.trains_per_day) is the mix of one type named "train":
     the same domain assessment, so the same members and the same numbers."""
