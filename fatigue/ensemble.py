@@ -94,7 +94,7 @@ def _unit(peak: FloatArray) -> FloatArray:
     """A power of two near each ``peak`` (1 where it is 0): dividing by it and multiplying back
     is exact, so statistics of values divided by it are today's to the bit wherever their squares
     and fourth powers were floats, and stay floats where they were not."""
-    return np.where(peak > 0.0, np.ldexp(1.0, np.frexp(peak)[1]), 1.0)
+    return np.where(peak > 0.0, np.ldexp(0.5, np.frexp(peak)[1]), 1.0)  # 2^(e-1) <= peak: finite
 
 
 def _regresses(members: int, p: int) -> bool:

@@ -319,7 +319,7 @@ class Assessment:
                     self.line,
                     member_draws(self, i, m).train.speed_m_s,
                     f"traffic[{i}].speed_sigma_m_s",
-                    f"member {m} of train type {t.name!r} (its timetable speed and speed scatter: lower the scatter)",
+                    f"member {m} of train type {t.name!r} (its timetable speed and its drawn speed scatter)",
                 )
         if self.stepping_window:
             require(

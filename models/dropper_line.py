@@ -724,7 +724,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rigid", action="store_true", help="clamps follow the FEM rigidly (no wire compliance)")
     parser.add_argument("--json", action="store_true", help="print the comparison as JSON")
     args = parser.parse_args(argv)
-    catenary, _ = run_reference(args.speed)
+    try:
+        catenary, _ = run_reference(args.speed)
+    except ValueError as exc:  # a speed the line cannot take (km/h here, as given)
+        parser.error(f"--speed {args.speed:g}: {str(exc).partition(': ')[2]}")
     if not 0 <= args.dropper < catenary.dropper_length_m.size:
         parser.error(f"--dropper: 0..{catenary.dropper_length_m.size - 1}")
     settings = ChainSettings(output_step_s=2.5e-4, lateral_step_s=1e-3)

@@ -75,9 +75,9 @@ def below_wave_speed(line: Line, speed_m_s: float, field: str, who: str = "the t
     require(
         speed_m_s < c,
         field,
-        f"{who} runs at {3.6 * speed_m_s:.1f} km/h ({speed_m_s:.2f} m/s), at or above the contact wire's wave speed "
-        f"sqrt(T / rho) = {3.6 * c:.1f} km/h ({c:.2f} m/s), where the wire's response has no bound (EN 50119 keeps "
-        "the line speed within 70 % of it)",
+        f"{who} runs at {3.6 * speed_m_s:.1f} km/h ({speed_m_s:.2f} m/s), {100 * speed_m_s / c:.2f} % of the contact "
+        f"wire's wave speed sqrt(T / rho) = {3.6 * c:.1f} km/h ({c:.2f} m/s): at or above it the wire's response "
+        "has no bound (EN 50119 keeps the line speed within 70 % of it)",
     )
 
 

@@ -233,6 +233,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="folder for the figure")
     args = parser.parse_args(argv)
     studies = {"along": along, "seeds": seeds, "precision": precision, "ambient": ambient}
+    try:
+        assessment(spans=args.spans, members=args.members, speed_kmh=args.speed)
+    except ValueError as exc:  # the options as given, before any run
+        parser.error(str(exc))
     for name in studies if args.study == "all" else [args.study]:
         studies[name](args)
     return 0

@@ -339,8 +339,11 @@ class JsonRoute(APIRoute):
                             }
                         ]
                     ) from None
-                except DuplicateKey:
-                    loc = duplicate_key_loc(body)
+                except DuplicateKey as exc:
+                    try:  # the whole path; a body broken past the repeated key: the key alone
+                        loc = duplicate_key_loc(body)
+                    except (ValueError, RecursionError):
+                        loc = (exc.key,)
                     raise RequestValidationError(
                         [
                             {

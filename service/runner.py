@@ -125,9 +125,7 @@ def failure_message(exc: Exception, stage: str) -> str:
     if isinstance(exc, MemberDied):
         return f"{exc}{where}"
     if isinstance(exc, ResourceUnavailable):
-        return (
-            f"the job could not run{where}: {exc}; nothing is wrong with the input: submit it again once that is fixed"
-        )
+        return f"the job could not run{where}: {exc}; nothing is wrong with the input: submit it again once it is back"
     if isinstance(exc, ValueError):
         return f"the input cannot be simulated{where}: {exc}"
     if isinstance(exc, RuntimeError | ArithmeticError | np.linalg.LinAlgError):

@@ -90,7 +90,7 @@ def test_the_window_is_refused_on_a_stitched_line_and_any_run_for_a_train_at_the
             ValueError, match=r"^traffic\[0\]\.train\.speed_m_s: train type 'fast' runs at 442\.6 km/h .* 438\.2 km/h"
         ):
             dataclasses.replace(_assessment(4, window), traffic=(fast,))
-    with pytest.raises(ValueError, match=r"^speed_m_s: the train runs at .* at or above the contact wire's wave speed"):
+    with pytest.raises(ValueError, match=r"^speed_m_s: the train runs at .* % of the contact wire's wave speed"):
         simulate(EN50318_LINE, fast.train)
     close = TrainType("close", Train.single(0.99 * c, EN50318_PANTOGRAPH), 10.0, speed_sigma_m_s=0.05 * c)
     with pytest.raises(ValueError, match=r"^traffic\[0\]\.speed_sigma_m_s: member \d+ of train type 'close'"):

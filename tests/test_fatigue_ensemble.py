@@ -291,3 +291,15 @@ def test_the_statistics_scale_with_the_damages_whatever_their_size(scale: float)
     base = ensemble_lives(damage, n, controls=controls, bootstrap=0)
     assert np.array_equal(exact.damage_per_year_se, 2.0**-300 * base.damage_per_year_se)
     assert np.array_equal(exact.damage_per_year_dof, base.damage_per_year_dof)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+def test_damages_at_the_top_of_the_float_range_give_no_infinite_life() -> None:
+    """Member damages near the largest float (2^1023 and more): the statistics stay finite where
+    their members are, and the life is 0 (the damage per year overflows), never inf, which would
+    say no damage."""
+    d = np.zeros((1, 3, 1, 2))
+    d[0, :, 0, 0] = [1.0e308, 1.5e308, 1.7e308]
+    res = ensemble_lives(d, [1.0], bootstrap=10)
+    assert np.isfinite(res.damage_per_passage).all() and res.damage_per_passage[0, 0] == pytest.approx(1.4e308)
+    assert res.life_years[0] < 1e-300 and res.prob_top[0] == 1.0

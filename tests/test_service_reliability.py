@@ -301,6 +301,15 @@ def test_a_key_given_twice_is_422(client: TestClient) -> None:
         assert r.status_code == 422, (path, r.text)
         (detail,) = r.json()["detail"]
         assert detail["loc"] == ["body", *loc] and detail["type"] == "duplicate_key", (path, detail)
+    # a body broken past the repeated key (cut off, an integer too long, nested too deep) is still
+    # the repeated key's 422, at the key (the whole path needs the rest of the body)
+    head = '{"train":{"speed_kmh":300,"speed_kmh":250},"line":'
+    for tail in ("", "1" * 5000 + "}", "[" * 100_000):
+        r = client.post("/v1/simulations", content=head + tail, headers=JSON)
+        assert r.status_code == 422, r.text[:300]
+        assert (
+            r.json()["detail"][0]["loc"] == ["body", "speed_kmh"] and r.json()["detail"][0]["type"] == "duplicate_key"
+        )
 
 
 @pytest.mark.parametrize(
@@ -780,11 +789,22 @@ def test_a_speed_at_the_contact_wires_wave_speed_is_422_at_the_speed(client: Tes
             },
             ["speeds_kmh", 1],
         ),
+        (  # a study speed just below it whose members' drawn speeds (the default scatter) reach it
+            "/v1/studies",
+            {
+                "line": line,
+                "train": {"pantographs": [{"model": "en50318-2002"}]},
+                "speeds_kmh": [300, 378],
+                "variants": [{"name": "soft", "line": {"contact": {"tension_n": 15000}}}],
+                "traffic": {"trains_per_day": 9},
+            },
+            ["speeds_kmh", 1],
+        ),
     ]
     for path, body, loc in cases:
         r = client.post(path, json=body)
         assert r.status_code == 422, (path, r.text)
         (detail,) = r.json()["detail"]
         assert detail["loc"] == ["body", *loc], (path, detail)
-        assert "at or above the contact wire's wave speed sqrt(T / rho)" in detail["msg"], detail
+        assert "% of the contact wire's wave speed sqrt(T / rho)" in detail["msg"], detail
     assert "on variant 'soft'" in detail["msg"] and "379.5 km/h" in detail["msg"]

@@ -59,7 +59,8 @@ def create_study(
             if name not in built:
                 check_statics(a.line, a.settings.element_length_m, case.line)
         except SpecError as exc:
-            if exc.loc == ("train", "speed_kmh"):  # a speed of the study: on the base line or a variant's
+            if exc.loc in (("train", "speed_kmh"), ("train", "speed_sigma_kmh")):  # a study speed (or a member's
+                # draw about it, the scatter being the default's): on the base line or a variant's
                 on = "" if name == "base" else f"on variant {name!r}: "
                 raise SpecError(("speeds_kmh", req.speeds_kmh.index(speed)), on + exc.msg, exc.kind) from exc
             raise SpecError((*prefix, *exc.loc), exc.msg, exc.kind) from exc
