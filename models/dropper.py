@@ -19,7 +19,8 @@ A dropper of unstretched length L is a planar chain (x sideways, y up) of n segm
 * gravity, and quadratic air drag on the cross-flow velocity of every segment.
 
 Tension-only behaviour and bowing are not imposed: a chain whose ends come closer than its length
-buckles sideways at the Euler load of the wire (pi^2 EI / L^2 = 0.2 N for 1.07 m), and snaps
+buckles sideways at about the clamped Euler load 4 pi^2 EI / L^2 (0.78 N for 1.07 m: the end
+fittings' springs hold its ends nearly clamped; docs/dropper.md), and snaps
 taut through its axial springs, so the snap load is bounded by the axial wave impedance.
 
 Positions are complex numbers x + i y; a segment angle has the gradient i / conj(d), so the

@@ -148,6 +148,26 @@ def rig_states(rig: RigParameters, chain: Chain) -> RigState:
     )
 
 
+def rig_stable_time_step(rig: RigParameters, k_seg_n_m: float, m_top: float, m_bot: float, m2: float) -> float:
+    """Stability limit [s] of the central-difference step for the rig's own masses and springs:
+    the top assembly m_top on k1 and the chain's first segment k_seg, m_c1 (with the bottom node)
+    on the last segment and k2, m_c2 on k2. Gershgorin bounds omega^2 <= (k1 + 2 k_seg) / m_top,
+    2 (k2 + k_seg) / m_bot and 2 k2 / m_c2, each with its damping ratio in the lagged-velocity
+    limit (2 / omega) (sqrt(1 + zeta^2) - zeta), as :func:`models.dropper_chain.stable_time_step`.
+    Far above the chain's own limit for any rig built (4e-4 s against 24 us for the paper's); it
+    matters for springs of 1e9 N/m and more (a top made 'rigid' by a huge k1)."""
+
+    def limit(omega2: float, zeta: float) -> float:
+        omega = math.sqrt(omega2)
+        return 2.0 / omega * (math.sqrt(1.0 + zeta * zeta) - zeta) if omega > 0.0 else math.inf
+
+    return min(
+        limit((rig.k1_n_m + 2.0 * k_seg_n_m) / m_top, rig.k1_damping_ratio),
+        limit(2.0 * (rig.k2_n_m + k_seg_n_m) / m_bot, rig.k2_damping_ratio),
+        limit(2.0 * rig.k2_n_m / m2, rig.k2_damping_ratio),
+    )
+
+
 def simulate_rig(
     rig: RigParameters | None = None,
     wire: DropperWire | None = None,
@@ -167,6 +187,15 @@ def simulate_rig(
     m_top = rig.ms1_kg + rig.ms2_kg + float(chain.node_mass[0, 0])
     m_bot = rig.mc1_kg + float(chain.node_mass[0, n])
     m2 = rig.mc2_kg
+    rig_limit = rig_stable_time_step(rig, float(np.max(chain.k_seg)), m_top, m_bot, m2)
+    if settings.time_step_s is None:
+        dt = min(dt, settings.safety_factor * rig_limit)
+    else:
+        require(
+            dt <= rig_limit,
+            "time_step_s",
+            f"{dt:.3e} s exceeds the stability limit {rig_limit:.3e} s of the rig's masses on k1 and k2",
+        )
     k1, k2 = rig.k1_n_m, rig.k2_n_m
     c1 = 2.0 * rig.k1_damping_ratio * math.sqrt(k1 * m_top) / dt  # per u = v dt
     c2 = 2.0 * rig.k2_damping_ratio * math.sqrt(k2 * m_bot * m2 / (m_bot + m2)) / dt

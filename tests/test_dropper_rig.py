@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -120,5 +121,20 @@ def test_rig_command_writes_pngs(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert "first_tightening_s" in capsys.readouterr().out
 
 
-def test_rig_settings_default() -> None:
-    assert RIG_SETTINGS.output_step_s == 1e-4
+@pytest.mark.parametrize("stiff", [{"k1_n_m": 1e10}, {"k2_n_m": 1e10}, {"k1_damping_ratio": 1000.0}])
+def test_stiff_rig_springs_shorten_the_step_instead_of_blowing_up(stiff: dict[str, float]) -> None:
+    """The rig's own masses on k1 and k2 bound the explicit step too (rig_stable_time_step): a
+    top made 'rigid' by k1 = 1e10 N/m (or k2, or a heavily damped k1) ran to 1e71 N and NaN on
+    the chain's step; now the step is shortened and the drop stays bounded (a few hundred N, as
+    the paper's rig gives 324 N), while the paper's rig keeps the chain's own step, bit for bit."""
+    paper, _ = simulate_rig(RigParameters(duration_s=0.3))
+    assert paper.time_step_s[0] == Chain([RigParameters().length_m], DropperWire(), RIG_SETTINGS.n_segments).time_step(
+        RIG_SETTINGS
+    )
+    res, _ = simulate_rig(RigParameters(duration_s=0.3, **stiff))
+    assert res.time_step_s[0] < paper.time_step_s[0]
+    assert np.isfinite(res.top_force_n).all() and 200.0 < float(np.nanmax(res.top_force_n)) < 2000.0
+    with pytest.raises(ValueError, match=r"^time_step_s: .* of the rig's masses on k1 and k2"):
+        simulate_rig(
+            RigParameters(duration_s=0.01, **stiff), settings=dataclasses.replace(RIG_SETTINGS, time_step_s=2e-5)
+        )
