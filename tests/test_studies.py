@@ -182,6 +182,23 @@ def test_bad_studies_answer_422(tmp_path: Path) -> None:
             r = c.post("/v1/studies", json=body)
             assert r.status_code == 422, r.text
             assert any(d["loc"][1 : 1 + len(loc)] == loc for d in r.json()["detail"]), r.json()
+        # a variant's case refused for a field the variant did not send: the loc is the study's own
+        # field (its options; the variant's line as a whole for a field it kept from the base line),
+        # never a path under variants[i] the request cannot have; the message names the variant
+        one_dropper = [{"length_m": 60, "dropper_positions_m": [30]}] * 3
+        stitched = {"stitch_wire": {"length_m": 18, "tension_n": 3500}}
+        options = {"droppers": {"ids": ["2-9"]}, "ensemble": {"members": 3}}
+        for body, loc in [
+            (
+                {**STUDY, "options": options, "variants": [{"name": "v", "line": {"spans": one_dropper}}]},
+                ["options", "droppers", "ids", 0],
+            ),
+            ({**STUDY, "variants": [{"name": "v", "line": stitched}]}, ["variants", 0, "line"]),
+        ]:
+            r = c.post("/v1/studies", json=body)
+            assert r.status_code == 422, r.text
+            (detail,) = r.json()["detail"]
+            assert detail["loc"] == ["body", *loc] and detail["msg"].startswith("on variant 'v': "), detail
 
 
 @pytest.mark.slow

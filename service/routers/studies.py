@@ -59,11 +59,7 @@ def create_study(
             if name not in built:
                 check_statics(a.line, a.settings.element_length_m, case.line)
         except SpecError as exc:
-            if exc.loc in (("train", "speed_kmh"), ("train", "speed_sigma_kmh")):  # a study speed (or a member's
-                # draw about it, the scatter being the default's): on the base line or a variant's
-                on = "" if name == "base" else f"on variant {name!r}: "
-                raise SpecError(("speeds_kmh", req.speeds_kmh.index(speed)), on + exc.msg, exc.kind) from exc
-            raise SpecError((*prefix, *exc.loc), exc.msg, exc.kind) from exc
+            raise study_error(req, name, speed, exc) from exc
         runs += a.ensemble.members * len(a.traffic)
         if name in built:  # the speeds of a line share its droppers
             continue
@@ -142,3 +138,22 @@ def get_study_plot(job_id: str, store: StoreDep, request: Request) -> Response:
         return Response(status_code=304, headers=headers)
     png = (store.result_dir(job_id) / "life.png").read_bytes()
     return Response(content=png, media_type="image/png", headers=headers)
+
+
+def study_error(req: StudyRequest, name: str, speed: float, exc: SpecError) -> SpecError:
+    """A case's 422 at the study's own field (the loc the user sent): a speed (or a member's
+    draw about it, the scatter being the default's) at ``speeds_kmh[i]``; on a variant, a field of
+    its line that it gave at ``variants[i].line``, another field of the line (the base's, which it
+    kept) at ``variants[i].line`` as a whole, and any other field (options, traffic, fatigue, the
+    train) where the study has it; the variant named in the message."""
+    on = "" if name == "base" else f"on variant {name!r}: "
+    if exc.loc in (("train", "speed_kmh"), ("train", "speed_sigma_kmh")):
+        return SpecError(("speeds_kmh", req.speeds_kmh.index(speed)), on + exc.msg, exc.kind)
+    if name == "base":
+        return exc
+    i = [v.name for v in req.variants or []].index(name)
+    if exc.loc[:1] == ("line",):
+        given = req.variants[i].line.model_fields_set if req.variants else set()
+        loc = exc.loc if len(exc.loc) > 1 and exc.loc[1] in given else ("line",)
+        return SpecError(("variants", i, *loc), exc.msg if loc == exc.loc else on + exc.msg, exc.kind)
+    return SpecError(exc.loc, on + exc.msg, exc.kind)
