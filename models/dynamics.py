@@ -43,7 +43,7 @@ from .catenary import CatenaryModel, build_model
 from .catenary_stepper import _pantograph_equilibrium, _Stepper
 from .fe import CW, FloatArray, IntArray
 from .integrators import GeneralizedAlpha
-from .line import Line, is_real, require, require_positive
+from .line import Line, Wire, is_real, require, require_positive
 from .pantograph import Train
 from .records import SteppedRows, derived
 
@@ -404,6 +404,21 @@ def section_settings(
     )
 
 
+def stepped_signal_speed_m_s(wire: Wire, element_length_m: float, time_step_s: float) -> float:
+    """The fastest a disturbance travels along a tensioned beam as the mesh and the step carry it
+    [m/s]: the group velocity d omega / d k of rho omega^2 = T k^2 + EI k^4 up to the mesh's
+    shortest wave, k = pi / h, each reduced by the implicit step's dispersion, 1 / (1 + (omega
+    dt / 2)^2) (the trapezoidal rule's d Omega / d omega, Omega = (2 / dt) atan(omega dt / 2);
+    generalized-alpha's is alike at the frequencies that travel). With EI = 195 N m^2 this is
+    below the string speed sqrt(T / rho) times 1.5; with a stiff wire (EI = 1e5 N m^2 and more)
+    its bending waves outrun the strings' many times."""
+    k = np.linspace(0.0, np.pi / element_length_m, 4097)[1:]
+    t, ei, rho = wire.tension_n, wire.bending_stiffness_nm2, wire.mass_per_length_kg_m
+    omega = np.sqrt((t * k**2 + ei * k**4) / rho)
+    group = (t * k + 2.0 * ei * k**3) / (rho * omega)
+    return float(np.max(group / (1.0 + (0.5 * omega * time_step_s) ** 2)))
+
+
 def quiet_front(
     model: CatenaryModel,
     train: Train,
@@ -415,13 +430,18 @@ def quiet_front(
 
     The run starts from rest in the static state, so the wire ahead of the waves leaving the
     pantographs stays at rest. With the front moving at 1.5 times the fastest string wave (or
-    the train) plus a margin, what lies beyond differs from rest by less than the static
-    solution's own round-off (about 1e-12 m, checked in the tests): those DOFs are not stepped.
+    the train), or at the fastest bending wave the mesh and the step carry if that is faster
+    (:func:`stepped_signal_speed_m_s`: a stiff wire), plus a margin, what lies beyond differs
+    from rest by less than the static solution's own round-off (about 1e-12 m, checked in the
+    tests): those DOFs are not stepped.
     """
     line = model.line
     st = line.stitch_wire
     stitch = 0.0 if st is None else (st.tension_n / st.mass_per_length_kg_m) ** 0.5
-    speed = 1.5 * max(line.messenger.wave_speed_m_s, line.contact.wave_speed_m_s, stitch, train.speed_m_s)
+    h = float(np.min(np.diff(model.mesh.x_m)))
+    dt = float(time_s[1] - time_s[0]) if time_s.size > 1 else 0.0
+    bending = max(stepped_signal_speed_m_s(w, h, dt) for w in (line.messenger, line.contact))
+    speed = max(1.5 * max(line.messenger.wave_speed_m_s, line.contact.wave_speed_m_s, stitch, train.speed_m_s), bending)
     front = run_from_m + margin_m + speed * time_s
     dof_x = model.mesh.x_m[model.mesh.node_of_dof(model.free)]
     return np.minimum(np.searchsorted(dof_x, front, side="right"), model.free.size).astype(np.int64)

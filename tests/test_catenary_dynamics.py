@@ -12,7 +12,7 @@ import scipy.sparse.linalg as spla
 from models.catenary import CatenaryModel, build_model
 from models.catenary_kernel import solve_local
 from models.catenary_stepper import _Stepper
-from models.dynamics import SimulationSettings, simulate
+from models.dynamics import SimulationSettings, simulate, stepped_signal_speed_m_s
 from models.fe import CW, dof
 from models.integrators import GeneralizedAlpha
 from models.line import Line, Wire
@@ -343,3 +343,19 @@ def test_not_stepping_the_quiet_wire_changes_nothing_above_round_off() -> None:
     np.testing.assert_allclose(fast.cw_height_m, full.cw_height_m, rtol=0, atol=1e-10)
     np.testing.assert_allclose(fast.mw_height_m, full.mw_height_m, rtol=0, atol=1e-10)
     np.testing.assert_allclose(fast.dropper_force_n, full.dropper_force_n, rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("bending_stiffness_nm2", [1e4, 1e5, 1e6])
+def test_the_quiet_wire_is_left_out_exactly_on_a_stiff_wire_too(bending_stiffness_nm2: float) -> None:
+    """A stiff contact wire's bending waves outrun the strings' (EI = 1e5 N m^2: about 830 m/s as
+    a 0.5 m mesh and a 1 ms step carry them, against 1.5 sqrt(T / rho) = 183 m/s): the front
+    follows them (stepped_signal_speed_m_s), so leaving the wire beyond it out is still exact to
+    round-off. With the strings' front alone the contact force moved by 7.6e-4 / 0.27 / 3.3 N."""
+    line = dataclasses.replace(EN50318_LINE, n_spans=4, contact=Wire(20_000.0, 1.35, bending_stiffness_nm2))
+    train = Train.single(300 / 3.6, EN50318_PANTOGRAPH)
+    full = simulate(line, train, SimulationSettings(skip_quiet_wire=False))
+    fast = simulate(line, train)
+    np.testing.assert_allclose(fast.contact_force_n, full.contact_force_n, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(fast.dropper_force_n, full.dropper_force_n, rtol=0, atol=1e-5)
+    assert stepped_signal_speed_m_s(line.contact, 0.5, 1e-3) > 1.5 * line.contact.wave_speed_m_s
+    assert stepped_signal_speed_m_s(EN50318_LINE.contact, 0.5, 1e-3) < 1.5 * EN50318_LINE.messenger.wave_speed_m_s
