@@ -152,19 +152,26 @@ def rig_stable_time_step(rig: RigParameters, k_seg_n_m: float, m_top: float, m_b
     """Stability limit [s] of the central-difference step for the rig's own masses and springs:
     the top assembly m_top on k1 and the chain's first segment k_seg, m_c1 (with the bottom node)
     on the last segment and k2, m_c2 on k2. Gershgorin bounds omega^2 <= (k1 + 2 k_seg) / m_top,
-    2 (k2 + k_seg) / m_bot and 2 k2 / m_c2, each with its damping ratio in the lagged-velocity
-    limit (2 / omega) (sqrt(1 + zeta^2) - zeta), as :func:`models.dropper_chain.stable_time_step`.
-    Far above the chain's own limit for any rig built (4e-4 s against 24 us for the paper's); it
-    matters for springs of 1e9 N/m and more (a top made 'rigid' by a huge k1)."""
+    2 (k2 + k_seg) / m_bot and 2 k2 / m_c2, and 2 zeta omega <= c1 / m_top, 2 c2 / m_bot, 2 c2 / m_c2
+    for the dashpots c1 = 2 zeta_1 sqrt(k1 m_top), c2 = 2 zeta_2 sqrt(k2 m_red) the kernel applies,
+    in the lagged-velocity limit (2 / omega) (sqrt(1 + zeta^2) - zeta), as
+    :func:`models.dropper_chain.stable_time_step`. Far above the chain's own limit for any rig
+    built (6.2e-4 s against 24 us for the paper's); it matters for springs of 1e9 N/m and more
+    (a top made 'rigid' by a huge k1) or damping ratios of hundreds."""
+    c1 = 2.0 * rig.k1_damping_ratio * math.sqrt(rig.k1_n_m * m_top)
+    c2 = 2.0 * rig.k2_damping_ratio * math.sqrt(rig.k2_n_m * m_bot * m2 / (m_bot + m2))
 
-    def limit(omega2: float, zeta: float) -> float:
+    def limit(omega2: float, damping_per_mass: float) -> float:
+        if omega2 <= 0.0:
+            return math.inf
         omega = math.sqrt(omega2)
-        return 2.0 / omega * (math.sqrt(1.0 + zeta * zeta) - zeta) if omega > 0.0 else math.inf
+        zeta = 0.5 * damping_per_mass / omega
+        return 2.0 / omega * (math.sqrt(1.0 + zeta * zeta) - zeta)
 
     return min(
-        limit((rig.k1_n_m + 2.0 * k_seg_n_m) / m_top, rig.k1_damping_ratio),
-        limit(2.0 * (rig.k2_n_m + k_seg_n_m) / m_bot, rig.k2_damping_ratio),
-        limit(2.0 * rig.k2_n_m / m2, rig.k2_damping_ratio),
+        limit((rig.k1_n_m + 2.0 * k_seg_n_m) / m_top, c1 / m_top),
+        limit(2.0 * (rig.k2_n_m + k_seg_n_m) / m_bot, 2.0 * c2 / m_bot),
+        limit(2.0 * rig.k2_n_m / m2, 2.0 * c2 / m2),
     )
 
 

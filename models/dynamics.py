@@ -404,15 +404,23 @@ def section_settings(
     )
 
 
+SIGNAL_SPEED_MARGIN = 1.1
+"""Factor on :func:`stepped_signal_speed_m_s`'s estimate in the quiet front: the estimate is 2-3 %
+above the Hermite mesh's acoustic branch under generalized-alpha (a Bloch analysis, rho_inf =
+0.7), but its optical branch, at the grid scale, runs up to 30 % faster (198 against 152 m/s on
+the EN 50318 contact wire at 0.5 m and 1 ms) while losing 0.25-1.3 % a step."""
+
+
 def stepped_signal_speed_m_s(wire: Wire, element_length_m: float, time_step_s: float) -> float:
-    """The fastest a disturbance travels along a tensioned beam as the mesh and the step carry it
-    [m/s]: the group velocity d omega / d k of rho omega^2 = T k^2 + EI k^4 up to the mesh's
-    shortest wave, k = pi / h, each reduced by the implicit step's dispersion, 1 / (1 + (omega
-    dt / 2)^2) (the trapezoidal rule's d Omega / d omega, Omega = (2 / dt) atan(omega dt / 2);
-    generalized-alpha's is alike at the frequencies that travel). With EI = 195 N m^2 this is
-    below the string speed sqrt(T / rho) times 1.5; with a stiff wire (EI = 1e5 N m^2 and more)
-    its bending waves outrun the strings' many times."""
-    k = np.linspace(0.0, np.pi / element_length_m, 4097)[1:]
+    """How fast a disturbance travels along a tensioned beam as the mesh and the step carry it
+    [m/s], estimated: the group velocity d omega / d k of rho omega^2 = T k^2 + EI k^4 up to the
+    mesh's shortest wave, k = pi / h, each reduced by the implicit step's dispersion, 1 / (1 +
+    (omega dt / 2)^2) (the trapezoidal rule's d Omega / d omega, Omega = (2 / dt) atan(omega dt /
+    2); generalized-alpha's is alike at the frequencies that travel). On the EN 50318 wires at a
+    0.5 m mesh and a 1 ms step this is 139-152 m/s, below 1.5 times the string speed sqrt(T /
+    rho); it is above it on finer meshes with shorter steps (0.4 m and 0.5 ms or less) and on a
+    stiff wire (EI = 1e5 N m^2: 830 m/s)."""
+    k = np.geomspace(1e-6 * np.pi / element_length_m, np.pi / element_length_m, 4097)
     t, ei, rho = wire.tension_n, wire.bending_stiffness_nm2, wire.mass_per_length_kg_m
     omega = np.sqrt((t * k**2 + ei * k**4) / rho)
     group = (t * k + 2.0 * ei * k**3) / (rho * omega)
@@ -440,7 +448,7 @@ def quiet_front(
     stitch = 0.0 if st is None else (st.tension_n / st.mass_per_length_kg_m) ** 0.5
     h = float(np.min(np.diff(model.mesh.x_m)))
     dt = float(time_s[1] - time_s[0]) if time_s.size > 1 else 0.0
-    bending = max(stepped_signal_speed_m_s(w, h, dt) for w in (line.messenger, line.contact))
+    bending = SIGNAL_SPEED_MARGIN * max(stepped_signal_speed_m_s(w, h, dt) for w in (line.messenger, line.contact))
     speed = max(1.5 * max(line.messenger.wave_speed_m_s, line.contact.wave_speed_m_s, stitch, train.speed_m_s), bending)
     front = run_from_m + margin_m + speed * time_s
     dof_x = model.mesh.x_m[model.mesh.node_of_dof(model.free)]

@@ -358,4 +358,6 @@ def test_the_quiet_wire_is_left_out_exactly_on_a_stiff_wire_too(bending_stiffnes
     np.testing.assert_allclose(fast.contact_force_n, full.contact_force_n, rtol=0, atol=1e-6)
     np.testing.assert_allclose(fast.dropper_force_n, full.dropper_force_n, rtol=0, atol=1e-5)
     assert stepped_signal_speed_m_s(line.contact, 0.5, 1e-3) > 1.5 * line.contact.wave_speed_m_s
-    assert stepped_signal_speed_m_s(EN50318_LINE.contact, 0.5, 1e-3) < 1.5 * EN50318_LINE.messenger.wave_speed_m_s
+    strings = 1.5 * max(EN50318_LINE.messenger.wave_speed_m_s, EN50318_LINE.contact.wave_speed_m_s)
+    for h, dt in ((0.5, 1e-3), (0.5, 0.75e-3)):  # the default and converged settings: the strings' front
+        assert 1.1 * max(stepped_signal_speed_m_s(w, h, dt) for w in (line.messenger, EN50318_LINE.contact)) < strings
