@@ -59,6 +59,7 @@ from .dynamics import (
     cached_model,
     simulate,
     window_lengths_m,
+    window_takes,
 )
 from .en50318 import IDEAL_20_HZ, ContactForceFilter, evaluate
 from .line import Line, is_real, require, require_at_most, require_finite, require_non_negative, require_positive
@@ -327,6 +328,7 @@ class Assessment:
                 "stepping_window",
                 "not available on a line with stitch wires (the window's edges cut the two main wires only)",
             )
+            window_takes(self.line, "stepping_window")
         elif self.line.stitch_wire is not None:
             for name in ("window_behind_m", "window_ahead_m"):
                 require(

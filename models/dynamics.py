@@ -81,6 +81,29 @@ def below_wave_speed(line: Line, speed_m_s: float, field: str, who: str = "the t
     )
 
 
+MAX_WINDOW_BENDING_LENGTH_M = 1.0
+"""The longest bending length sqrt(EI / T) of a wire the stepping window takes [m]. Its edges are
+string dashpots (Z = sqrt(T rho)), which absorb string waves, not bending ones. Measured on the
+EN 50318 line extended to 30 spans at 300 km/h, the window against the full line, contact force,
+largest difference at a step, with the contact wire's EI: 195 / 1e3 / 3e3 N m^2 (bending length
+0.10 / 0.22 / 0.39 m) 2e-8 / 1e-8 / 6e-7 N, 1e4 (0.71 m) 0.02 N, 1e5 (2.2 m) 22 N, beyond the
+window's documented 15 N. Catalogue wires are below 0.11 m."""
+
+
+def window_takes(line: Line, field: str) -> None:
+    """``ValueError`` naming ``field`` where a wire is too stiff in bending for the window's
+    string-dashpot edges (:data:`MAX_WINDOW_BENDING_LENGTH_M`)."""
+    for name, wire in (("messenger", line.messenger), ("contact", line.contact)):
+        length = float(np.sqrt(wire.bending_stiffness_nm2 / wire.tension_n))
+        require(
+            length <= MAX_WINDOW_BENDING_LENGTH_M,
+            field,
+            f"the stepping window's edges absorb string waves only; the {name} wire's bending length "
+            f"sqrt(EI / T) = {length:.2f} m exceeds {MAX_WINDOW_BENDING_LENGTH_M:g} m, so its bending waves would "
+            "reflect there (a catalogue wire's is about 0.1 m); step the whole line",
+        )
+
+
 def window_lengths_m(line: Line, speed_m_s: float) -> tuple[float, float]:
     """The documented stepping window (behind the last pantograph, ahead of the leading one) [m].
 
@@ -89,7 +112,9 @@ def window_lengths_m(line: Line, speed_m_s: float) -> tuple[float, float]:
     get (c - v) T_b ahead of (or, reflected, back to) the pantograph, and they must go out and
     come back (docs/catenary.md, "Stepping window"). The reference line: 617 m at 300 km/h,
     1004 m at 250, 1585 m at 200; the same length-independent rule at every speed, so a long
-    line costs a constant time per span."""
+    line costs a constant time per span. A wire too stiff in bending for the window's edges is
+    refused (:func:`window_takes`)."""
+    window_takes(line, "line")
     c = fastest_wave_speed_m_s(line)
     require(
         0.0 < speed_m_s < c,
@@ -334,6 +359,8 @@ def simulate(
         "the stepping window is not available on a line with stitch wires (its edges cut the two main "
         "wires' beam elements only); step the whole line",
     )
+    if windowed:
+        window_takes(line, "window_behind_m")
     stepper = _Stepper(model, train, settings)
     in_line = np.flatnonzero(mesh.dropper_in_line)
     sup_nodes = mesh.support_nodes[mesh.line_support]

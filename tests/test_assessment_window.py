@@ -25,10 +25,11 @@ from models.assessment import (
 )
 from models.dynamics import SimulationSettings, fastest_wave_speed_m_s, simulate, window_lengths_m
 from models.elasticity import comparison_lines
+from models.line import Wire
 from models.pantograph import Train
 from models.presets import EN50318_LINE, EN50318_PANTOGRAPH
-from service.convert import SpecError, assessment_from_request
-from service.schemas import EXAMPLE_ASSESSMENT, AssessmentRequest
+from service.convert import SpecError, assessment_from_request, simulation_from_request
+from service.schemas import EXAMPLE_ASSESSMENT, AssessmentRequest, SimulationRequest
 
 COARSE = SimulationSettings(time_step_s=2e-3, element_length_m=1.0)
 
@@ -177,3 +178,32 @@ def test_the_representative_passage_keeps_histories_that_grow_with_the_line() ->
         )
     uplift = passage_row(h, "support_uplift_m", n // 2)
     assert uplift.shape == h["time_s"].shape and uplift[0] == 0.0 < uplift.max()  # static, then lifted
+
+
+def test_the_window_is_refused_on_a_wire_too_stiff_in_bending_for_its_edges() -> None:
+    """The window's edges are string dashpots: a contact wire of EI 1e5 N m^2 (bending length
+    sqrt(EI / T) 2.2 m) made the window's contact force differ from the full line's by 22 N at a
+    step (2e-8 N with the catalogue wire's 195 N m^2): refused wherever a window is asked for,
+    naming the field; a wire within the limit (EI 1e4, 0.71 m: 0.02 N) is taken."""
+    stiff = dataclasses.replace(EN50318_LINE, n_spans=4, contact=Wire(20_000.0, 1.35, 1e5))
+    train = Train.single(300 / 3.6, EN50318_PANTOGRAPH)
+    reason = r"the stepping window's edges absorb string waves only; the contact wire's bending length"
+    with pytest.raises(ValueError, match=r"^line: " + reason):
+        window_lengths_m(stiff, train.speed_m_s)
+    with pytest.raises(ValueError, match=r"^window_behind_m: " + reason):
+        simulate(stiff, train, SimulationSettings(window_behind_m=300.0, window_ahead_m=300.0))
+    with pytest.raises(ValueError, match=r"^stepping_window: " + reason):
+        dataclasses.replace(_assessment(4, True), line=stiff)
+    dataclasses.replace(_assessment(4, False), line=stiff)  # the whole line: taken
+    window_lengths_m(dataclasses.replace(stiff, contact=Wire(20_000.0, 1.35, 1e4)), train.speed_m_s)
+    body = {
+        "line": {
+            "preset": "en50318-2002",
+            "contact": {"tension_n": 20000, "mass_per_length_kg_m": 1.35, "bending_stiffness_nm2": 1e5},
+        },
+        "train": {"speed_kmh": 300},
+        "options": {"stepping_window": True},
+    }
+    with pytest.raises(SpecError) as err:
+        simulation_from_request(SimulationRequest.model_validate(body))
+    assert err.value.loc == ("options", "stepping_window") and "bending length" in err.value.msg
