@@ -329,13 +329,16 @@ class Assessment:
                 "not available on a line with stitch wires (the window's edges cut the two main wires only)",
             )
             window_takes(self.line, "stepping_window")
-        elif self.line.stitch_wire is not None:
+        else:
             for name in ("window_behind_m", "window_ahead_m"):
+                if getattr(self.settings, name) is None:
+                    continue
                 require(
-                    getattr(self.settings, name) is None,
+                    self.line.stitch_wire is None,
                     f"settings.{name}",
                     "not available on a line with stitch wires (the window's edges cut the two main wires only)",
                 )
+                window_takes(self.line, f"settings.{name}")
         try:
             self.settings.run_window_m(self.line)  # run_from_m / run_to_m on the modelled wire
         except ValueError as exc:

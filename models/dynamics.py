@@ -87,7 +87,8 @@ string dashpots (Z = sqrt(T rho)), which absorb string waves, not bending ones. 
 EN 50318 line extended to 30 spans at 300 km/h, the window against the full line, contact force,
 largest difference at a step, with the contact wire's EI: 195 / 1e3 / 3e3 N m^2 (bending length
 0.10 / 0.22 / 0.39 m) 2e-8 / 1e-8 / 6e-7 N, 1e4 (0.71 m) 0.02 N, 1e5 (2.2 m) 22 N, beyond the
-window's documented 15 N. Catalogue wires are below 0.11 m."""
+window's documented 15 N. Catalogue wires at working tensions (kN) are below 0.11 m; a wire is
+refused below T = EI / (1 m)^2 (215 N for AC-150)."""
 
 
 def window_takes(line: Line, field: str) -> None:
@@ -100,7 +101,8 @@ def window_takes(line: Line, field: str) -> None:
             field,
             f"the stepping window's edges absorb string waves only; the {name} wire's bending length "
             f"sqrt(EI / T) = {length:.2f} m exceeds {MAX_WINDOW_BENDING_LENGTH_M:g} m, so its bending waves would "
-            "reflect there (a catalogue wire's is about 0.1 m); step the whole line",
+            "reflect there (a catalogue wire's at a working tension of some kN is about 0.1 m; T >= EI / (1 m)^2 is "
+            "needed); step the whole line",
         )
 
 
@@ -360,7 +362,7 @@ def simulate(
         "wires' beam elements only); step the whole line",
     )
     if windowed:
-        window_takes(line, "window_behind_m")
+        window_takes(line, "window_behind_m" if settings.window_behind_m is not None else "window_ahead_m")
     stepper = _Stepper(model, train, settings)
     in_line = np.flatnonzero(mesh.dropper_in_line)
     sup_nodes = mesh.support_nodes[mesh.line_support]

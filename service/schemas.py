@@ -702,7 +702,8 @@ class OptionsSpec(Strict):
         "time per span. Against the whole line (40 spans, 300 km/h, 8 paired passages) every steady dropper's "
         "expected damage moved by less than 1 standard error of it but one (median 0.00 %, summed -0.3 %); single "
         "passages of droppers near slack move more. Pays on lines longer than about 20 spans at 300 km/h; not with "
-        "stitch wires. docs/catenary.md, 'Stepping window'",
+        "stitch wires, nor with a wire whose bending length sqrt(EI / T) exceeds 1 m. docs/catenary.md, 'Stepping "
+        "window'",
     )
 
 
@@ -1337,7 +1338,8 @@ class SimulationOptions(Strict):
         "on the reference line; models.dynamics.window_lengths_m), its edges absorbing, so that a long line costs "
         "a constant time per span. Validated for the contact force (statistics within 0.1 % on 40 and 60 spans "
         "at 250 and 300 km/h, at most 15 N at a single step) but not for every dropper's force; not with stitch "
-        "wires. summary.conventions.stepping_window_m states the lengths used. docs/catenary.md, 'Stepping window'",
+        "wires, nor with a wire whose bending length sqrt(EI / T) exceeds 1 m. summary.conventions.stepping_window_m "
+        "states the lengths used. docs/catenary.md, 'Stepping window'",
     )
 
 

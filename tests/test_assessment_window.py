@@ -194,6 +194,10 @@ def test_the_window_is_refused_on_a_wire_too_stiff_in_bending_for_its_edges() ->
         simulate(stiff, train, SimulationSettings(window_behind_m=300.0, window_ahead_m=300.0))
     with pytest.raises(ValueError, match=r"^stepping_window: " + reason):
         dataclasses.replace(_assessment(4, True), line=stiff)
+    with pytest.raises(ValueError, match=r"^window_ahead_m: " + reason):  # the field the caller set
+        simulate(stiff, train, SimulationSettings(window_ahead_m=300.0))
+    with pytest.raises(ValueError, match=r"^settings\.window_behind_m: " + reason):  # at once, not in the run
+        dataclasses.replace(_assessment(4, False), line=stiff, settings=SimulationSettings(window_behind_m=300.0))
     dataclasses.replace(_assessment(4, False), line=stiff)  # the whole line: taken
     window_lengths_m(dataclasses.replace(stiff, contact=Wire(20_000.0, 1.35, 1e4)), train.speed_m_s)
     body = {
