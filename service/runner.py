@@ -143,7 +143,13 @@ def run_job(data_dir: str, job_id: str, attempt: int, timeout_s: float) -> str:
     progress = Progress(store, job_id, attempt, timeout_s)
     try:
         handler = _handlers()[record.kind]
-        summary = handler(store, record, progress)
+        try:
+            summary = handler(store, record, progress)
+        finally:
+            # the job's member pool, shut down, is collected here and its queues' semaphores
+            # unlinked before the outcome is recorded: a stop right after it (SIGTERM ends this
+            # process without cleanup) would leave them to the resource tracker, reported leaked
+            gc.collect()
     except JobCancelled:
         return "cancelled"
     except JobTimeout as exc:
