@@ -734,6 +734,12 @@ def test_a_speed_at_the_contact_wires_wave_speed_is_422_at_the_speed(client: Tes
     pantographs = [{"model": "en50318-2002", "position_m": 0}]
     line = {"preset": "en50318-2002"}
     curve = {"curve": "illustrative-dropper-load-k5"}
+    soft = [{"name": "soft", "line": {"contact": {"tension_n": 15000}}}]
+
+    def study(speeds_kmh: list[float], variants: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+        body = {"line": line, "train": {"pantographs": [{"model": "en50318-2002"}]}, "speeds_kmh": speeds_kmh}
+        return {**body, "traffic": {"trains_per_day": 9}, **({"variants": variants} if variants else {})}
+
     cases = [
         (
             "/v1/simulations",
@@ -768,38 +774,10 @@ def test_a_speed_at_the_contact_wires_wave_speed_is_422_at_the_speed(client: Tes
             },
             ["traffic", "types", 1, "train", "speed_sigma_kmh"],
         ),
-        (
-            "/v1/studies",
-            {
-                "line": line,
-                "train": {"pantographs": [{"model": "en50318-2002"}]},
-                "speeds_kmh": [300, 450],
-                "traffic": {"trains_per_day": 9},
-            },
-            ["speeds_kmh", 1],
-        ),
-        (
-            "/v1/studies",
-            {
-                "line": line,
-                "train": {"pantographs": [{"model": "en50318-2002"}]},
-                "speeds_kmh": [300, 400],
-                "variants": [{"name": "soft", "line": {"contact": {"tension_n": 15000}}}],
-                "traffic": {"trains_per_day": 9},
-            },
-            ["speeds_kmh", 1],
-        ),
-        (  # a study speed just below it whose members' drawn speeds (the default scatter) reach it
-            "/v1/studies",
-            {
-                "line": line,
-                "train": {"pantographs": [{"model": "en50318-2002"}]},
-                "speeds_kmh": [300, 378],
-                "variants": [{"name": "soft", "line": {"contact": {"tension_n": 15000}}}],
-                "traffic": {"trains_per_day": 9},
-            },
-            ["speeds_kmh", 1],
-        ),
+        ("/v1/studies", study([300, 450]), ["speeds_kmh", 1]),
+        ("/v1/studies", study([300, 400], soft), ["speeds_kmh", 1]),
+        # a study speed just below it whose members' drawn speeds (the default scatter) reach it
+        ("/v1/studies", study([300, 378], soft), ["speeds_kmh", 1]),
     ]
     for path, body, loc in cases:
         r = client.post(path, json=body)
