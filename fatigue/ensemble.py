@@ -13,10 +13,14 @@ each of its two end fittings) the members give damages D[t, k, j] per passage. T
     its 95 % interval                       1 / (gamma_life (Y +- t SE)), t Student's 97.5 %
                                             quantile at the SE's degrees of freedom
     member life                             L_k = 1 / (gamma_life sum_t n_t D[t, k, j])
+    single passages' P10 / P90              1 / sum_t (1 / P_t), P_t the percentile over k of
+                                            1 / (gamma_life n_t D[t, k, j])
 
 The member lives are the lives of a line on which every passage of each type were its member
-k: their P10 / P90 show how much one passage scatters, the standard error how well K members
-fix the mean. The probability of a dropper being among the most critical is the share of
+k. The P10 / P90 show how much one passage scatters (the life if every passage of each type
+were like that type's 10 % worst, or best; the types' members are not paired, so splitting a
+type or reordering the types leaves them), the standard error how well K members fix the mean.
+The probability of a dropper being among the most critical is the share of
 bootstrap resamples of the members (per type, with replacement, from a seed) in which its
 expected damage ranks among the first ``top`` of those that do damage (droppers tied at the last
 place share it).
@@ -45,6 +49,7 @@ __all__ = [
     "mean_and_se",
     "mean_se_dof",
     "remaining_life",
+    "single_passage_lives",
     "top_share",
 ]
 
@@ -258,7 +263,7 @@ def ensemble_lives(
     for t in range(n_types):
         member_year = member_year + n[t] * dc[t]
     member_life = _life(member_year, gamma)
-    p10, p90 = _percentiles_with_inf(member_life, (10.0, 90.0))
+    p10, p90 = single_passage_lives([n[t] * dc[t] for t in range(n_types)], gamma)
     rng = np.random.default_rng(seed)
     counts = np.zeros(n_drop)
     eligible_idx = np.flatnonzero(ok)
@@ -285,6 +290,25 @@ def ensemble_lives(
         bootstrap=bootstrap,
         members=k,
     )
+
+
+def single_passage_lives(type_damage_per_year: Sequence[FloatArray], gamma: float) -> tuple[FloatArray, FloatArray]:
+    """P10 and P90 of single passages from each type's (members, droppers) n_t D_tk: per type
+    the percentiles of its members' lives 1 / (gamma n_t D_tk), combined as rates,
+    P = 1 / sum_t (1 / P_t): the life if every passage of each type were like that type's 10 %
+    worst (P10) or best (P90). The members of different types are not paired, so the same traffic
+    split into more types, or its types in another order, has the same spread. One type: its
+    members' percentiles."""
+    per_type = [_percentiles_with_inf(_life(y, gamma), (10.0, 90.0)) for y in type_damage_per_year]
+    if len(per_type) == 1:
+        return per_type[0]
+    combined = []
+    for level in range(2):
+        rate = np.zeros(per_type[0][level].shape)
+        for lives in per_type:
+            rate = rate + 1.0 / lives[level]  # 1 / inf = 0: a type without damage adds none
+        combined.append(_life(rate, 1.0))
+    return combined[0], combined[1]
 
 
 def top_share(damage: FloatArray, top: int) -> FloatArray:

@@ -285,8 +285,16 @@ class Assessment:
         object.__setattr__(self, "traffic", tuple(self.traffic))
         require(len(self.traffic) >= 1, "traffic", "needs at least one train type")
         names = [t.name for t in self.traffic]
+        keys = [draw_key(name) for name in names]
         for i, name in enumerate(names):
             require(name not in names[:i], f"traffic[{i}].name", f"duplicate train type name {name!r}")
+            require(
+                keys[i] not in keys[:i],
+                f"traffic[{i}].name",
+                f"train type name {name!r} has the same draw key (CRC-32 {keys[i]}) as "
+                f"{names[keys.index(keys[i])]!r}: their members would draw the same speeds and sideways states, "
+                "which the standard error takes as independent; rename one",
+            )
         require_positive(self.days_per_year, "days_per_year")
         require(self.days_per_year <= 366, "days_per_year", "must be <= 366")
         for i, t in enumerate(self.traffic):
@@ -496,11 +504,18 @@ class MemberDraws:
     control variates of :func:`fatigue.ensemble.mean_and_se`)."""
 
 
+def draw_key(name: str) -> int:
+    """The key of a train type's draws: the CRC-32 of its name (UTF-8), so that a type's members
+    do not depend on the other types or their order. Two names with the same key are refused
+    (:class:`Assessment`): their members would be the same draws."""
+    return zlib.crc32(name.encode("utf-8"))
+
+
 def member_draws(a: Assessment, type_index: int, member: int) -> MemberDraws:
     """The draws of member ``member`` of train type ``type_index`` (module docstring): from a
     generator seeded by (seed, crc32 of the type's name, member) only."""
     tt = a.traffic[type_index]
-    key = (zlib.crc32(tt.name.encode("utf-8")), int(member))
+    key = (draw_key(tt.name), int(member))
     rng = np.random.default_rng(np.random.SeedSequence(entropy=a.ensemble.seed, spawn_key=key))
     z_speed = float(rng.standard_normal())
     speed = tt.train.speed_m_s + tt.speed_scatter_m_s * z_speed
@@ -971,6 +986,7 @@ __all__ = [
     "TrainType",
     "assess",
     "default_speed_sigma_m_s",
+    "draw_key",
     "dropper_id",
     "edge_spans",
     "limit_blas_threads",

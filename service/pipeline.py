@@ -130,7 +130,8 @@ def outcome(r: AssessmentResult) -> Outcome:
     critical = [{k: rows[j][k] for k in CRITICAL_FIELDS} for j in r.critical[:5]]
     replace_first = None
     if r.remaining is not None:
-        eligible = np.flatnonzero(r.eligible & (r.lives.damage_per_year > 0.0))  # the others are never due
+        # due some time: damage to come, or the given consumed damage already at D (due now)
+        eligible = np.flatnonzero(r.eligible & np.isfinite(r.remaining.remaining_years))
         order = eligible[np.argsort(r.remaining.remaining_years[eligible], kind="stable")]
         replace_first = [{k: rows[j][k] for k in CRITICAL_FIELDS} for j in order[:5]]
     run_in, run_out = edge_spans(a)

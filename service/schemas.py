@@ -836,8 +836,14 @@ class DropperLife(BaseModel):
         "Welch-Satterthwaite for a mix) [years]; null above where that interval of the damage reaches 0 "
         "(unbounded: too few members to bound the life); docs/lives.md"
     )
-    life_years_p10: float | None = Field(description="10th percentile of the members' lives [years]")
-    life_years_p90: float | None = Field(description="90th percentile of the members' lives [years]")
+    life_years_p10: float | None = Field(
+        description="Single passages' P10 [years]: the life if every passage were like the 10 % worst ones (in a "
+        "mix, each type's 10th percentile of its members' lives, combined as rates: docs/lives.md); null = infinite"
+    )
+    life_years_p90: float | None = Field(
+        description="Single passages' P90 [years]: the life if every passage were like the 10 % best ones (in a mix, "
+        "each type's 90th percentile combined as rates); null = infinite"
+    )
     life_passages: float | None = Field(description="Train passages to failure at the expected damage")
     prob_top5: float = Field(
         description="Probability of being among the five most critical (bootstrap of members: the share of "
@@ -903,7 +909,9 @@ class AssessmentSummary(BaseModel):
         "droppers that do no damage, of infinite life, are never listed, so there may be fewer)"
     )
     replace_first: list[CriticalDropper] | None = Field(
-        None, description="With in_service: the five due first, with their dates (droppers that do damage only)"
+        None,
+        description="With in_service: the five due first, with their dates (droppers that are ever due: "
+        "those that do damage, and any whose consumed damage already reaches D)",
     )
     contact_force: list[ContactStatisticsOut] = Field(
         description="EN 50318 contact-force statistics per train type and pantograph"

@@ -42,6 +42,30 @@ def test_expected_damage_and_its_standard_error_are_the_textbook_ones() -> None:
     assert np.all(res.life_years_ci95[:, 0] < res.life_years) and np.all(res.life_years < res.life_years_ci95[:, 1])
 
 
+def test_a_mixs_single_passage_spread_is_each_types_spread_combined_as_rates() -> None:
+    # K = 11: the 10th and 90th percentiles fall on the 2nd and 10th order statistics exactly, so
+    # the life if every passage of each type were like that type's 10 % worst (best) one is
+    # 1 / (sum_t n_t x the type's 2nd largest (2nd smallest) damage)
+    rng = np.random.default_rng(7)
+    a = members(rng, np.array([1e-6, 2e-6, 5e-7]), 1.3, 11)
+    b = members(rng, np.array([3e-6, 1e-7, 1e-6]), 0.8, 11)
+    n = np.array([20_000.0, 5_000.0])
+    mix = ensemble_lives(np.concatenate([a, b]), n, bootstrap=0)
+    end, cols = mix.critical_end, np.arange(3)
+    ordered = [np.sort(x[0][:, cols, end], axis=0) for x in (a, b)]
+    np.testing.assert_allclose(mix.life_years_p10, 1.0 / (n[0] * ordered[0][-2] + n[1] * ordered[1][-2]), rtol=1e-14)
+    np.testing.assert_allclose(mix.life_years_p90, 1.0 / (n[0] * ordered[0][1] + n[1] * ordered[1][1]), rtol=1e-14)
+    # the same traffic as two identical halves, or the types swapped: the same spread (members of
+    # different types are not paired, so the spread does not depend on how the traffic is typed)
+    halves = ensemble_lives(np.concatenate([a, a]), [n[0] / 2, n[0] / 2], bootstrap=0)
+    whole = ensemble_lives(a, [n[0]], bootstrap=0)
+    np.testing.assert_allclose(halves.life_years_p10, whole.life_years_p10, rtol=1e-14)
+    np.testing.assert_allclose(halves.life_years_p90, whole.life_years_p90, rtol=1e-14)
+    swapped = ensemble_lives(np.concatenate([b, a]), n[::-1], bootstrap=0)
+    np.testing.assert_allclose(swapped.life_years_p10, mix.life_years_p10, rtol=1e-15)
+    np.testing.assert_allclose(swapped.life_years_p90, mix.life_years_p90, rtol=1e-15)
+
+
 def test_a_mix_is_the_traffic_weighted_sum_of_its_types_exactly() -> None:
     rng = np.random.default_rng(2)
     a = members(rng, np.array([1e-6, 2e-6, 5e-7, 4e-6]), 0.3, 8)

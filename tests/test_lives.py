@@ -159,6 +159,19 @@ def test_remaining_life_and_the_edges() -> None:
     assert r.remaining.consumed_damage[0] == 0.0
     np.testing.assert_allclose(r.remaining.remaining_years[1:], 1.0 / y[1:] - 3.0, rtol=1e-12)
     np.testing.assert_allclose(r.remaining.due_year, 2026.0 + r.remaining.remaining_years)
+    # a dropper without damage to come whose recorded consumption already reaches D is due now,
+    # and the service lists it first (it was left out with the droppers that are never due)
+    from fatigue.ensemble import remaining_life
+    from service.pipeline import outcome
+
+    j = int(np.flatnonzero(r.eligible)[-1])
+    quiet = np.where(np.arange(y.size) == j, 0.0, y)
+    given = np.where(np.arange(y.size) == j, 2.0, np.nan)
+    rem = remaining_life(quiet, years_in_service=3.0, consumed_damage=given, reference_year=2026.0)
+    due_now = dataclasses.replace(r, lives=dataclasses.replace(r.lives, damage_per_year=quiet), remaining=rem)
+    out = outcome(due_now)
+    first = out.summary["replace_first"][0]
+    assert (first["id"], first["remaining"]["remaining_life_years"]) == (out.table[j]["id"], 0.0)
     # the default edge rule on lines of different lengths (run-in and run-out leave a span)
     cases = ((10, (6, 3)), (30, (11, 3)), (15, (11, 3)), (14, (10, 3)), (4, (0, 3)), (2, (0, 1)), (1, (0, 0)))
     for spans, expected in cases:
@@ -171,6 +184,11 @@ def test_remaining_life_and_the_edges() -> None:
     [
         ({"traffic": ()}, "traffic"),
         ({"traffic": (SINGLE, SINGLE)}, "traffic[1].name"),
+        # CRC-32("plumless") == CRC-32("buckeroo"): the two types' members would be the same draws
+        (
+            {"traffic": (dataclasses.replace(SINGLE, name="plumless"), dataclasses.replace(SINGLE, name="buckeroo"))},
+            "traffic[1].name",
+        ),
         ({"run_in_spans": 4}, "run_in_spans"),
         ({"run_in_spans": 2, "run_out_spans": 2}, "run_out_spans"),
         ({"days_per_year": 400.0}, "days_per_year"),

@@ -189,6 +189,10 @@ BAD_ASSESSMENTS += [
     (mix(name=""), ["traffic", "types", 0, "name"]),
     ({"traffic": {"types": []}}, ["traffic", "types"]),
     ({"traffic": {"types": [MIX["types"][0], MIX["types"][0]]}}, ["traffic", "types", 1, "name"]),
+    (  # names of the same CRC-32 would draw the same members
+        {"traffic": {"types": [{**MIX["types"][0], "name": n} for n in ("plumless", "buckeroo")]}},
+        ["traffic", "types", 1, "name"],
+    ),
     ({"traffic": {**MIX, "trains_per_day": 5}}, ["traffic", "trains_per_day"]),
     ({"train": {"speed_kmh": 300}, "traffic": MIX}, ["train"]),
     ({"traffic": {"trains_per_day": 5}}, ["train"]),
