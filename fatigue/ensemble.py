@@ -301,7 +301,7 @@ def single_passage_lives(type_damage_per_year: Sequence[FloatArray], gamma: floa
     members' percentiles."""
     per_type = [_percentiles_with_inf(_life(y, gamma), (10.0, 90.0)) for y in type_damage_per_year]
     if len(per_type) == 1:
-        return per_type[0]
+        return per_type[0][0], per_type[0][1]
     combined = []
     for level in range(2):
         rate = np.zeros(per_type[0][level].shape)
