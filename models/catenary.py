@@ -25,7 +25,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .fe import CW, MW, SW, Assembled, FloatArray, IntArray, Mesh, assemble, build_mesh
-from .line import Line, require_positive
+from .line import GRAVITY_M_S2, Line, require_positive
 
 _T = TypeVar("_T")
 
@@ -183,6 +183,22 @@ def layout_field(line: Line, span: int) -> str:
     return f"spans[{min(max(span, 1), line.n_spans) - 1}]"
 
 
+def _line_first(mesh: Mesh, droppers: IntArray) -> IntArray:
+    """``droppers`` with those of the line before those of the anchor spans (an error names one in the line)."""
+    return droppers[np.argsort(~mesh.dropper_in_line[droppers], kind="stable")]
+
+
+def _where_dropper(line: Line, mesh: Mesh, d: int) -> str:
+    """Model dropper ``d`` in the line's terms: its position and span, or the anchor span it is in."""
+    span = int(mesh.dropper_span[d])
+    x = mesh.x_m[mesh.dropper_nodes[d]]
+    if span < 1:
+        return f"the dropper at x = {x:.3f} m (in an anchor span before span 1, a copy of span 1)"
+    if span > line.n_spans:
+        return f"the dropper at x = {x:.3f} m (in an anchor span after span {line.n_spans}, a copy of it)"
+    return f"the dropper at x = {x:.3f} m (span {span})"
+
+
 def design_droppers(line: Line, mesh: Mesh, asm: Assembled) -> tuple[DropperDesign, FloatArray, FloatArray]:
     """Dropper lengths that give the requested contact-wire profile (module docstring).
 
@@ -198,12 +214,21 @@ def design_droppers(line: Line, mesh: Mesh, asm: Assembled) -> tuple[DropperDesi
     u_cw, r_cw = _solve_dirichlet(k, g, cw_dofs, dof(held_nodes, CW), target)
     nd, ns = mesh.dropper_nodes.size, mesh.support_nodes.size
     dropper_force = r_cw[:nd]
-    bad = np.flatnonzero(dropper_force <= 0)
+    bad = _line_first(mesh, np.flatnonzero(dropper_force <= 0))
     if bad.size:
+        span = int(mesh.dropper_span[bad[0]])
+        layout = line.layout[min(max(span, 1), line.n_spans) - 1]
+        field = layout_field(line, span)
+        free_sag_m = (
+            line.contact.mass_per_length_kg_m * GRAVITY_M_S2 * layout.length_m**2 / (8 * line.contact.tension_n)
+        )
+        if layout.contact_wire_presag_m > 0:  # the pre-sag asks for more than the wire's own sag
+            field = "contact_wire_presag_m" if line.spans is None else f"{field}.contact_wire_presag_m"
         raise ValueError(
-            f"{layout_field(line, int(mesh.dropper_span[bad[0]]))}: the dropper at x = "
-            f"{mesh.x_m[mesh.dropper_nodes[bad[0]]]:.3f} m would have to "
-            f"push the contact wire ({dropper_force[bad[0]]:.1f} N) to give the requested pre-sag"
+            f"{field}: {_where_dropper(line, mesh, int(bad[0]))} would have to push the contact wire "
+            f"({dropper_force[bad[0]]:.1f} N) to give the requested pre-sag of {layout.contact_wire_presag_m:g} m "
+            f"(the contact wire hanging free over the {layout.length_m:g} m span sags q L^2 / (8 T) = "
+            f"{free_sag_m:.3f} m; droppers only pull)"
         )
     # Messenger wire (with the stitch wires hanging from it) held at supports and ends, loaded by
     # the dropper forces.
@@ -222,12 +247,19 @@ def design_droppers(line: Line, mesh: Mesh, asm: Assembled) -> tuple[DropperDesi
     w_cw[cw_dofs] = u_cw
     dn = mesh.dropper_nodes
     length = line.system_height_m + w_mw[top] - w_cw[dof(dn, CW)] - dropper_force / line.dropper_stiffness_n_m
-    short = np.flatnonzero(length <= 0)
+    short = _line_first(mesh, np.flatnonzero(length <= 0))
     if short.size:
+        d = int(short[0])
+        if mesh.dropper_on_stitch is not None and mesh.dropper_on_stitch[d]:
+            assert line.stitch_wire is not None
+            raise ValueError(
+                f"stitch_wire.tension_n: the stitch wire sags too far at {line.stitch_wire.tension_n:g} N: "
+                f"{_where_dropper(line, mesh, d)}, hanging from it, would need a length of {length[d]:.3f} m "
+                f"(system_height_m {line.system_height_m} m)"
+            )
         raise ValueError(
             f"system_height_m: {line.system_height_m} m is too small for the messenger sag: "
-            "the dropper at "
-            f"x = {mesh.x_m[dn[short[0]]]:.3f} m would need a length of {length[short[0]]:.3f} m"
+            f"{_where_dropper(line, mesh, d)} would need a length of {length[d]:.3f} m"
         )
     design = DropperDesign(
         length_m=length,

@@ -159,7 +159,9 @@ class Span:
 
 
 MIN_STITCH_TENSION_N = 100.0
-"""Least stitch-wire tension: below it a 0.3 kg/m wire over 18 m sags more than 1 m."""
+"""Least stitch-wire tension: at it a 0.31 kg/m wire over 18 m already sags 1.2 m under its own
+weight (q L^2 / (8 T); real ones are tensioned to 2.8-3.5 kN). Whether a given tension holds its
+droppers is found by the dropper design, which names ``stitch_wire.tension_n``."""
 
 
 @dataclass(frozen=True)
@@ -345,6 +347,29 @@ class Line:
         )
         if self.stitch_wire is not None:
             self._check_stitch(self.stitch_wire)
+        self._check_every_span_hung()
+
+    def _check_every_span_hung(self) -> None:
+        """A line with droppers has droppers in every span (its own or a stitch wire's): over a span
+        without any its contact wire hangs free, sagging q L^2 / (8 T) whatever pre-sag is asked
+        (0.30 m over 60 m of the EN 50318 contact wire), and nothing reports it (a line with no
+        droppers at all, bare wires, is a valid line)."""
+        if self.stitch_wire is not None and self.stitch_wire.dropper_positions_m:
+            return
+        spans = self.spans
+        if spans is None:
+            return  # identical spans: all or none hung
+        q_n_m = self.contact.mass_per_length_kg_m * GRAVITY_M_S2
+        if any(sp.dropper_positions_m for sp in spans):
+            for i, sp in enumerate(spans):
+                require(
+                    len(sp.dropper_positions_m) > 0,
+                    f"spans[{i}].dropper_positions_m",
+                    f"span {i + 1} has no droppers while others have: its contact wire would hang free over "
+                    f"{sp.length_m:g} m, sagging q L^2 / (8 T) = "
+                    f"{q_n_m * sp.length_m**2 / (8 * self.contact.tension_n):.3f} m "
+                    f"whatever pre-sag is asked ({sp.contact_wire_presag_m:g} m)",
+                )
 
     @classmethod
     def from_spans(cls, spans: tuple[Span, ...], **fields: object) -> Line:

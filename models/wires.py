@@ -130,12 +130,29 @@ class WireType:
         """The model's :class:`Wire` at the tension given, the catalogue's m' and EI unless overridden."""
         mass = self.mass_per_length_kg_m if mass_per_length_kg_m is None else mass_per_length_kg_m
         ei = self.bending_stiffness_nm2 if bending_stiffness_nm2 is None else bending_stiffness_nm2
-        return Wire(tension_n=tension_n, mass_per_length_kg_m=mass, bending_stiffness_nm2=ei)
+        wire = Wire(tension_n=tension_n, mass_per_length_kg_m=mass, bending_stiffness_nm2=ei)
+        if self.kind == "contact":
+            stress_pa = wire.tension_n / self.area_m2
+            loads = ", ".join(f"{what} {value / 1e3:g} kN" for what, value in self.min_breaking_load_n)
+            require(
+                stress_pa < CONTACT_WIRE_MAX_STRENGTH_PA,
+                "tension_n",
+                f"{wire.tension_n:g} N stresses the {self.name}'s {self.area_m2 * 1e6:g} mm^2 to "
+                f"{stress_pa / 1e6:.0f} MPa, at or above the tensile strength of the strongest contact-wire alloy "
+                f"({CONTACT_WIRE_MAX_STRENGTH_PA / 1e6:g} MPa, CuMg): it would break under its static tension "
+                f"(EN 50149's minimum breaking loads: {loads})",
+            )
+        return wire
 
 
 # --- contact wires, EN 50149 ----------------------------------------------------------------
 
 _EN50149_MASS_BAND_KG_KM = {80: (690, 733), 100: (862, 916), 107: (923, 980), 120: (1035, 1099), 150: (1293, 1374)}
+CONTACT_WIRE_MAX_STRENGTH_PA = 520e6
+"""The highest tensile strength of a contact-wire alloy [Pa] (CuMg0.2 / CuMg0.5: 420-520 MPa by
+diameter; reference-data/fatigue.md): a catalogue contact wire is refused a tension that would
+stress it to this, whatever its material (the catalogue's breaking loads are for Cu and CuAg only)."""
+
 _EN50149_BREAKING_KN = {
     80: (27.5, 29.1),
     100: (34.5, 36.4),

@@ -119,9 +119,13 @@ def test_system_height_too_small_for_the_sag_is_refused() -> None:
 
 
 def test_presag_that_needs_pushing_droppers_is_refused() -> None:
-    line = dataclasses.replace(EN50318_LINE, contact_wire_presag_m=1.1)
-    with pytest.raises(ValueError, match=r"dropper_positions_m|system_height_m"):
+    # the contact wire hanging free sags q L^2 / (8 T) = 13.24 x 3600 / 160 000 = 0.298 m: a pre-sag
+    # beyond it needs droppers that push; said at the pre-sag, of a dropper of the line (not of
+    # the anchor span the statics meets first)
+    line = dataclasses.replace(EN50318_LINE, contact_wire_presag_m=0.35)
+    with pytest.raises(ValueError, match=r"^contact_wire_presag_m: the dropper at x = 4\.500 m \(span 1\).* 0\.298 m"):
         build_model(line)
+    build_model(dataclasses.replace(EN50318_LINE, contact_wire_presag_m=0.25))  # within it: held
 
 
 @pytest.mark.parametrize("h", [0.0, -1.0, 100.0])

@@ -95,6 +95,8 @@ def test_dropper_design_meets_every_spans_presag() -> None:
         ({"spans": ()}, "spans"),
         ({"spans": (SPAN_45, "60")}, r"spans\[1\]"),
         ({"spans": (SPAN_45, Span(60.0, (), 1.5))}, r"spans\[1\]\.contact_wire_presag_m"),
+        # a span without droppers among spans with: its contact wire would hang free, 0.298 m
+        ({"spans": (SPAN_45, Span(60.0, (), 0.05))}, r"^spans\[1\]\.dropper_positions_m: .* 0\.298 m"),
     ],
 )
 def test_bad_layouts_are_refused_by_name(changes: dict[str, object], field: str) -> None:

@@ -105,10 +105,15 @@ BAD = [
     ({"stitch_wire": {**STITCH, "tension_n": -3000}}, ["body", "line", "stitch_wire", "tension_n"], "greater than"),
     ({"stitch_wire": {"length_m": 18.0}}, ["body", "line", "stitch_wire", "tension_n"], "required"),
     ({"preset": None, "spans": SPANS}, ["line", "system_height_m"], "required when no preset"),
-    (  # a pre-sag the droppers of span 3 can only give by pushing: the statics point at that span
+    (  # a pre-sag the droppers of span 3 can only give by pushing: the statics point at its pre-sag
         {"spans": [*SPANS[:2], {**SPANS[2], "contact_wire_presag_m": 1.19}, SPANS[3]]},
-        ["line", "spans", 2],
+        ["line", "spans", 2, "contact_wire_presag_m"],
         "would have to push the contact wire",
+    ),
+    (  # a span without droppers among spans with: its contact wire would hang free
+        {"spans": [*SPANS[:2], {"length_m": SPANS[2]["length_m"]}, SPANS[3]]},
+        ["line", "spans", 2, "dropper_positions_m"],
+        "has no droppers while others have",
     ),
     (  # identical spans make a uniform line, whose fields the request never named
         {"spans": [{**SPANS[1], "contact_wire_presag_m": 1.19}] * 4},

@@ -242,6 +242,11 @@ BAD = [
         "DROPPERLIFE_MAX_ELEMENTS",
     ),
     ({"line": {"n_spans": 61}}, ["line", "n_spans"], "DROPPERLIFE_MAX_SPANS"),
+    (  # sent as spans (identical ones make a uniform line): told at spans, which the request has
+        {"line": {"spans": [{"length_m": 60, "dropper_positions_m": [4.5, 30.0]}] * 61}},
+        ["line", "spans"],
+        "DROPPERLIFE_MAX_SPANS",
+    ),
     ({"options": {"max_points": 5}}, ["body", "options", "max_points"], "greater than or equal to 10"),
     ({"line": {"n_spans": 0}}, ["body", "line", "n_spans"], "greater than or equal to 1"),
 ]

@@ -50,6 +50,7 @@ BAD = [
     ({"contact": {"type": "AC-999", "tension_n": 20_000}}, ["body", "line", "contact", "type"], "AC-120"),
     ({"contact": {"type": "AC-120"}}, ["body", "line", "contact", "tension_n"], "Field required"),
     ({"contact": {"type": "AC-120", "tension_n": -1}}, ["body", "line", "contact", "tension_n"], "greater than 0"),
+    ({"contact": {"type": "AC-80", "tension_n": 60_000}}, ["body", "line", "contact", "tension_n"], "would break"),
     (
         {"messenger": {"tension_n": 16_000, "bending_stiffness_nm2": 131.7}},
         ["body", "line", "messenger", "mass_per_length_kg_m"],

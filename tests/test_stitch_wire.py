@@ -209,6 +209,15 @@ def test_a_stitch_that_does_not_fit_its_spans_is_refused_by_name() -> None:
         dataclasses.replace(stitched, spans=(Span(60.0, stitched.dropper_positions_m), short))
 
 
+def test_a_stitch_wire_too_slack_for_its_droppers_is_blamed_on_its_tension() -> None:
+    # at 100 N the stitch wire sags some 2.2 m under its dropper's 66 N and 0.3 m under its own
+    # weight, so its droppers would need negative lengths: the tension, not system_height_m
+    _, stitched = comparison_lines(3)
+    slack = dataclasses.replace(stitched, stitch_wire=dataclasses.replace(COMPARISON_STITCH, tension_n=100.0))
+    with pytest.raises(ValueError, match=r"^stitch_wire\.tension_n: .*\(span 1\), hanging from it"):
+        build_model(slack)
+
+
 def test_the_multibody_clamps_of_a_stitch_dropper_see_the_stitch_wire() -> None:
     """k = T (1/a + 1/b) with the neighbours on the wire the clamp is on: for a stitch dropper
     the stitch wire's clamp 4.5 m away and the other stitch dropper 9 m away, at T = 3.5 kN."""

@@ -82,6 +82,16 @@ def test_each_preset_makes_a_valid_wire_at_the_tension_given_with_its_provenance
         w.wire(0.0)
 
 
+@pytest.mark.parametrize("name", CONTACT)
+def test_a_contact_wire_is_refused_a_tension_that_would_break_it(name: str) -> None:
+    # at the strongest alloy's 520 MPa (CuMg) it breaks, whatever its material; just below it
+    # (above Cu's and CuAg's breaking loads, which a CuMg wire exceeds) it is taken
+    w = WIRE_TYPES[name]
+    with pytest.raises(ValueError, match=r"^tension_n: .*\(520 MPa, CuMg\)"):
+        w.wire(1.001 * 520e6 * w.area_m2)
+    assert w.wire(0.99 * 520e6 * w.area_m2).tension_n > max(v for _, v in w.min_breaking_load_n)
+
+
 def test_an_unknown_type_names_the_known_ones() -> None:
     with pytest.raises(ValueError, match=r"^type: unknown wire type 'AC-999'; known: AC-80, "):
         wire_type("AC-999")

@@ -24,6 +24,7 @@ from ..schemas import (
     AssessmentStatus,
     DropperDetail,
     DropperRow,
+    LineSpec,
 )
 from ..security import CallerDep, ReadGuard
 from ..settings import Settings
@@ -48,17 +49,20 @@ EXAMPLES = {
 }
 
 
-def check_line_limits(line: Line, element_length_m: float, settings: Settings) -> None:
-    """422 for a line beyond the service's size limits (spans, droppers, elements)."""
+def check_line_limits(line: Line, element_length_m: float, settings: Settings, spec: LineSpec | None = None) -> None:
+    """422 for a line beyond the service's size limits (spans, droppers, elements). ``spec``: the
+    request's line, so that a line sent as ``spans`` is told so there (identical spans make a
+    uniform Line, whose fields the request never named)."""
+    as_spans = line.spans is not None or (spec is not None and spec.spans is not None)
     if line.n_spans > settings.max_spans:
         raise LimitError(
-            ("line", "n_spans"),
+            ("line", "spans" if as_spans else "n_spans"),
             f"{line.n_spans} spans exceed the limit of {settings.max_spans} (DROPPERLIFE_MAX_SPANS)",
         )
     n_droppers = sum(line.droppers_per_span)
     if n_droppers > settings.max_droppers:
         raise LimitError(
-            ("line", "dropper_positions_m" if line.spans is None else "spans"),
+            ("line", "spans" if as_spans else "dropper_positions_m"),
             f"{n_droppers} droppers exceed the limit of {settings.max_droppers} (DROPPERLIFE_MAX_DROPPERS)",
         )
     spans = line.n_spans + 2 * line.anchor_spans
@@ -104,10 +108,11 @@ def check_passage_limits(
         )
 
 
-def check_limits(a: Assessment, settings: Settings, one_train: bool = False) -> None:
+def check_limits(a: Assessment, settings: Settings, one_train: bool = False, spec: LineSpec | None = None) -> None:
     """422 for requests beyond the service's size limits; ``one_train``: the request gave its
-    train as ``train`` (not as ``traffic.types``), which is where a speed error points."""
-    check_line_limits(a.line, a.settings.element_length_m, settings)
+    train as ``train`` (not as ``traffic.types``), which is where a speed error points; ``spec``:
+    the request's line (:func:`check_line_limits`)."""
+    check_line_limits(a.line, a.settings.element_length_m, settings, spec)
     k = a.ensemble.members
     if k > settings.max_members:
         raise LimitError(
@@ -160,7 +165,7 @@ def create_assessment(
     caller: CallerDep,
 ) -> AssessmentStatus:
     assessment = assessment_from_request(req)
-    check_limits(assessment, settings, one_train=req.train is not None)
+    check_limits(assessment, settings, one_train=req.train is not None, spec=req.line)
     check_statics(assessment.line, assessment.settings.element_length_m, req.line)  # statics: physically possible?
     return status_of(jobs.submit(store, runner, settings, response, req, KIND, router.prefix, caller.name))
 

@@ -17,6 +17,7 @@ from ..schemas import (
     EXAMPLE_SIMULATION_CONVENTIONS,
     EXAMPLE_SIMULATION_TWO,
     HistoryName,
+    LineSpec,
     SimulationHistories,
     SimulationPage,
     SimulationRequest,
@@ -55,10 +56,10 @@ EXAMPLES = {
 }
 
 
-def check_limits(sim: Simulation, settings: Settings) -> None:
+def check_limits(sim: Simulation, settings: Settings, spec: LineSpec | None = None) -> None:
     """422 for a simulation beyond the service's size limits (spans, droppers, elements,
-    simulated time, time steps)."""
-    check_line_limits(sim.line, sim.settings.element_length_m, settings)
+    simulated time, time steps); ``spec``: the request's line."""
+    check_line_limits(sim.line, sim.settings.element_length_m, settings, spec)
     run_from, run_to = sim.settings.run_window_m(sim.line)
     check_passage_limits(
         sim.line, sim.train, sim.train.speed_m_s, sim.settings.time_step_s, ("train",), settings, run_to - run_from
@@ -100,7 +101,7 @@ def create_simulation(
     caller: CallerDep,
 ) -> SimulationStatus:
     sim = simulation_from_request(req)
-    check_limits(sim, settings)
+    check_limits(sim, settings, req.line)
     check_statics(sim.line, sim.settings.element_length_m, req.line)  # statics: physically possible?
     return status_of(jobs.submit(store, runner, settings, response, req, KIND, router.prefix, caller.name))
 

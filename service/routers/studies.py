@@ -55,7 +55,7 @@ def create_study(
         prefix: tuple[str | int, ...] = () if name == "base" else ("variants", names.index(name))
         try:
             a = assessment_from_request(case)
-            check_limits(a, settings, one_train=True)
+            check_limits(a, settings, one_train=True, spec=case.line)
             if name not in built:
                 check_statics(a.line, a.settings.element_length_m, case.line)
         except SpecError as exc:
