@@ -76,11 +76,21 @@ def is_branch_label(segment: str | int) -> bool:
     return isinstance(segment, str) and BRANCH_LABEL.fullmatch(segment) is not None
 
 
+MAX_ERRORS_LISTED = 100
+"""The most errors a 422 lists; past them one more item says how many there were in all (an array
+of a million bad values was a million items: 140 MB of answer and 38 s of the server's time)."""
+MAX_ERRORS_READ = 10_000
+"""The most of pydantic's errors read to find those listed (a union's branch errors are next to
+each other among the first ones; what lies beyond is counted, not read)."""
+
+
 def validation_details(errors: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """pydantic's errors as the API's ``[{loc, msg, type}]``: locs are field paths (union branch
     labels dropped), and of a union's branches only those that fit the value sent speak: a number
     or an object where a preset name may also go is told what is wrong with it, not that it is
-    not a preset name; a name is not told it is not an object."""
+    not a preset name; a name is not told it is not an object. At most
+    :data:`MAX_ERRORS_LISTED`, then one item (``loc`` ``["body"]``, type ``too_many_errors``)
+    with the count."""
     items: list[dict[str, Any]] = [
         {
             "loc": [seg for seg in e.get("loc", ()) if not is_branch_label(seg)],
@@ -89,7 +99,7 @@ def validation_details(errors: Sequence[Mapping[str, Any]]) -> list[dict[str, An
             "text": isinstance(e.get("input"), str),
             "branch": any(is_branch_label(seg) for seg in e.get("loc", ())),
         }
-        for e in errors
+        for e in errors[:MAX_ERRORS_READ]
     ]
 
     branches = [item for item in items if item["branch"]]  # few: a union's errors, not an array's
@@ -112,6 +122,17 @@ def validation_details(errors: Sequence[Mapping[str, Any]]) -> list[dict[str, An
         if key not in seen and not superseded(item):
             seen.add(key)
             out.append({"loc": item["loc"], "msg": item["msg"], "type": item["type"]})
+    if len(out) > MAX_ERRORS_LISTED or len(errors) > MAX_ERRORS_READ:
+        shown = out[:MAX_ERRORS_LISTED]
+        more = f"{len(errors)} errors in all" if len(errors) > MAX_ERRORS_READ else f"{len(out)} in all"
+        out = [
+            *shown,
+            {
+                "loc": ["body"],
+                "msg": f"and more: the first {len(shown)} are listed, {more} (mend these and send again)",
+                "type": "too_many_errors",
+            },
+        ]
     return out
 
 

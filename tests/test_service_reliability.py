@@ -676,6 +676,17 @@ def test_union_errors_name_the_field_not_the_branch(
     assert sorted((d["loc"], d["type"]) for d in r.json()["detail"]) == sorted(expected)
 
 
+@pytest.mark.parametrize("n", [150, 20_000])
+def test_an_array_of_bad_values_lists_the_first_hundred_and_counts_the_rest(client: TestClient, n: int) -> None:
+    """One error per element had no bound: a 6 MB array of strings answered 140 MB in 38 s."""
+    r = client.post("/v1/fatigue", json={"force_n": ["a"] * n})
+    assert r.status_code == 422
+    detail = r.json()["detail"]
+    assert [d["loc"] for d in detail[:100]] == [["body", "force_n", i] for i in range(100)]
+    assert detail[100]["loc"] == ["body"] and detail[100]["type"] == "too_many_errors" and len(detail) == 101
+    assert f"{n} errors in all" in detail[100]["msg"] or f"{n} in all" in detail[100]["msg"]
+
+
 def test_union_errors_on_the_line_and_pantograph() -> None:
     from service.middleware import validation_details
     from service.schemas import SimulationRequest
