@@ -79,6 +79,32 @@ def test_submission_answers_202_with_a_location_and_the_same_request_gives_the_s
     assert status["id"] == job["id"] and status["status"] == "queued"
 
 
+def test_the_same_request_again_is_its_job_without_being_validated_again(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A request whose job is queued or done is answered from the job store: the statics of a
+    study's lines took 7.6 s again on every resubmission."""
+    import service.routers.assessments as routes
+    import service.routers.studies as study_routes
+
+    job = client.post("/v1/assessments", json=body()).json()
+    study = {"line": {"preset": "en50318-2002"}, "speeds_kmh": [250, 300], "traffic": {"trains_per_day": 10}}
+    first = client.post("/v1/studies", json=study).json()
+
+    def no_statics(*_: object) -> None:
+        raise AssertionError("validated again")
+
+    monkeypatch.setattr(routes, "check_statics", no_statics)
+    monkeypatch.setattr(study_routes, "check_statics", no_statics)
+    again = client.post("/v1/assessments", json=body())
+    assert again.status_code == 202 and again.json()["id"] == job["id"]
+    assert again.headers["location"] == f"/v1/assessments/{job['id']}"
+    assert client.post("/v1/studies", json=study).json()["id"] == first["id"]
+    client.delete(f"/v1/assessments/{job['id']}")  # a cancelled job's request is validated (and queued) again
+    with pytest.raises(AssertionError, match="validated again"):
+        client.post("/v1/assessments", json=body())
+
+
 def test_cancel_a_queued_job_and_resubmit_it(client: TestClient) -> None:
     job = client.post("/v1/assessments", json=body()).json()
     r = client.delete(f"/v1/assessments/{job['id']}")

@@ -164,6 +164,9 @@ def create_assessment(
     settings: SettingsDep,
     caller: CallerDep,
 ) -> AssessmentStatus:
+    known = jobs.known(store, response, req, KIND, router.prefix)
+    if known is not None:  # the same request again: its job, without the statics solved again
+        return status_of(known)
     assessment = assessment_from_request(req)
     check_limits(assessment, settings, one_train=req.train is not None, spec=req.line)
     check_statics(assessment.line, assessment.settings.element_length_m, req.line)  # statics: physically possible?

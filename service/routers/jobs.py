@@ -70,6 +70,18 @@ def submit(
     return job
 
 
+def known(store: JobStore, response: Response, req: BaseModel, kind: str, base_path: str) -> JobRecord | None:
+    """The job of this very request if it is queued, running or done (what :func:`submit` would
+    return), so that sending it again costs no validation (a study's statics took 7.6 s); None for
+    a request not seen, or whose job failed or was cancelled (it is validated and queued again)."""
+    _, digest = canonical(req, kind)
+    job = store.find(digest)
+    if job is None or job.kind != kind or job.status in ("failed", "cancelled"):
+        return None
+    response.headers["Location"] = f"{base_path}/{job.id}"
+    return job
+
+
 def find(store: JobStore, job_id: str, kind: str) -> JobRecord:
     job = store.get(job_id)
     if job is None or job.kind != kind:

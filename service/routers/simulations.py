@@ -100,6 +100,9 @@ def create_simulation(
     settings: SettingsDep,
     caller: CallerDep,
 ) -> SimulationStatus:
+    known = jobs.known(store, response, req, KIND, router.prefix)
+    if known is not None:  # the same request again: its job, without the statics solved again
+        return status_of(known)
     sim = simulation_from_request(req)
     check_limits(sim, settings, req.line)
     check_statics(sim.line, sim.settings.element_length_m, req.line)  # statics: physically possible?

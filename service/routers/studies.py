@@ -48,22 +48,37 @@ def create_study(
     names = [v.name for v in req.variants or []]
     if len(set(names)) != len(names) or "base" in names:
         raise SpecError(("variants",), "variant names must be distinct and not 'base'")
-    built: set[str] = set()
+    known = jobs.known(store, response, req, KIND, router.prefix)
+    if known is not None:  # the same request again: its job, without its lines' statics solved again
+        return _status(known)
+    cases = []
     runs = 0
-    base_ids: tuple[str, ...] | None = None
-    for name, speed, case in case_requests(req):
-        prefix: tuple[str | int, ...] = () if name == "base" else ("variants", names.index(name))
+    for name, speed, case in case_requests(req):  # first what costs nothing: each case built, the limits
         try:
             a = assessment_from_request(case)
             check_limits(a, settings, one_train=True, spec=case.line)
-            if name not in built:
-                check_statics(a.line, a.settings.element_length_m, case.line)
         except SpecError as exc:
             raise study_error(req, name, speed, exc) from exc
         runs += a.ensemble.members * len(a.traffic)
-        if name in built:  # the speeds of a line share its droppers
+        cases.append((name, speed, case, a))
+    if runs > settings.max_member_runs:
+        raise LimitError(
+            ("speeds_kmh",),
+            f"{len(req.speeds_kmh)} speeds x {1 + len(names)} lines x {a.ensemble.members} members = {runs} "
+            f"simulated passages exceed the limit of {settings.max_member_runs} of one job "
+            "(DROPPERLIFE_MAX_MEMBER_RUNS): fewer speeds, variants or members",
+        )
+    built: set[str] = set()
+    base_ids: tuple[str, ...] | None = None
+    for name, speed, case, a in cases:  # then each line's statics, once (the speeds of a line share them)
+        if name in built:
             continue
         built.add(name)
+        prefix: tuple[str | int, ...] = () if name == "base" else ("variants", names.index(name))
+        try:
+            check_statics(a.line, a.settings.element_length_m, case.line)
+        except SpecError as exc:
+            raise study_error(req, name, speed, exc) from exc
         all_ids = line_dropper_ids(a.line)
         ids = tuple(all_ids[i] for i in selected_droppers(a))
         if base_ids is None:
@@ -81,13 +96,6 @@ def create_study(
                 f"{len(ids)} here, or other ids){replaced}: its cases are compared dropper by dropper; "
                 "study a line of another layout as a study of its own",
             )
-    if runs > settings.max_member_runs:
-        raise LimitError(
-            ("speeds_kmh",),
-            f"{len(req.speeds_kmh)} speeds x {1 + len(names)} lines x {a.ensemble.members} members = {runs} "
-            f"simulated passages exceed the limit of {settings.max_member_runs} of one job "
-            "(DROPPERLIFE_MAX_MEMBER_RUNS): fewer speeds, variants or members",
-        )
     return _status(jobs.submit(store, runner, settings, response, req, KIND, router.prefix, caller.name))
 
 
