@@ -429,9 +429,15 @@ def assess_cycles(
     traffic: Traffic | None = None,
 ) -> FatigueAssessment:
     """Fatigue from pre-counted cycles of one passage: ranges (not amplitudes), means and counts,
-    in the curve's unit (MPa or N). ``means=None`` means zero means."""
+    in the curve's unit (MPa or N). ``means=None`` means zero means, so it is refused with a
+    mean-stress correction (which would then change nothing)."""
     c = _curve(curve)
     ms = _mean_stress(mean_stress)
+    if means is None and ms.method != "none":
+        raise ValueError(
+            f"means: required with the {ms.method!r} mean-stress correction: without them every cycle is read as "
+            "fully reversed (mean 0) and the correction changes nothing"
+        )
     sf_load = check_at_least("safety_factor_load", safety_factor_load, 1.0)
     sf_life = check_at_least("safety_factor_life", safety_factor_life, 1.0)
     traffic = _traffic(traffic)

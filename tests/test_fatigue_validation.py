@@ -118,6 +118,7 @@ CASES: list[tuple[str, Callable[[], object]]] = [
     ("ranges", lambda: assess_cycles([-10.0], [0.0], [1.0], curve=LOAD)),
     ("ranges", lambda: assess_cycles([10.0, 5.0], [0.0], [1.0, 1.0], curve=LOAD)),
     ("means", lambda: assess_cycles([10.0], [np.inf], [1.0], curve=LOAD)),
+    ("means", lambda: assess_cycles([10.0], None, [1.0], curve=LOAD, mean_stress="swt")),  # it would do nothing
     ("residue", lambda: Cycles([1.0], [0.0], [1.0], "whatever")),  # type: ignore[arg-type]
 ]
 

@@ -354,6 +354,13 @@ def test_non_finite_samples_answer_422(client: TestClient) -> None:
         ({"force_n": [80, 90], "fatigue": {"curve": "nope"}}, ["fatigue", "curve"]),
         ({"force_n": [80, 90], "residue": "sometimes"}, ["residue"]),
         ({"force_n": [80, 90], "traffic": {"trains_per_day": -1}}, ["traffic", "trains_per_day"]),
+        (  # a mean-stress correction without the cycles' means would change nothing
+            {
+                "cycles": {"ranges": [40.0], "counts": [1.0]},
+                "fatigue": {"curve": "illustrative-dropper-load-k5", "mean_stress": {"method": "swt"}},
+            },
+            ["cycles", "means"],
+        ),
     ],
 )
 def test_bad_fatigue_requests_answer_422_naming_the_field(
