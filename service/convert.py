@@ -309,13 +309,25 @@ def fatigue_from_spec(spec: FatigueSpec, prefix: Loc = ("fatigue",)) -> FatigueS
         )
     if curve.amplitude_unit == "MPa":
         sec = spec.section or SectionSpec()
-        with at((*prefix, "section"), lambda loc: ("area_mm2",) if loc == ("area_m2",) else loc):
+        names: dict[Loc, Loc] = {("area_m2",): ("area_mm2",), ("wire_diameter_m",): ("strand_wire_diameter_mm",)}
+        with at((*prefix, "section"), lambda loc: names.get(loc, loc)):
             if sec.bending == "stranded-wire":
+                strand: dict[str, float] = {}
+                if sec.ei_eff_nm2 is not None:
+                    strand["ei_eff_nm2"] = sec.ei_eff_nm2
+                if sec.strand_wire_diameter_mm is not None:
+                    strand["wire_diameter_m"] = sec.strand_wire_diameter_mm * 1e-3
                 section = Section.stranded_wire(
-                    area_m2=sec.area_mm2 * 1e-6, stress_concentration=sec.stress_concentration
+                    area_m2=sec.area_mm2 * 1e-6, stress_concentration=sec.stress_concentration, **strand
                 )
                 use_moments = True
             else:
+                for name in ("ei_eff_nm2", "strand_wire_diameter_mm"):
+                    if getattr(sec, name) is not None:
+                        raise SpecError(
+                            (*prefix, "section", name),
+                            "only used with bending 'stranded-wire'; with bending 'none' it would be ignored",
+                        )
                 section = Section(area_m2=sec.area_mm2 * 1e-6, stress_concentration=sec.stress_concentration)
     with at(prefix):
         return FatigueSetup(

@@ -524,7 +524,23 @@ class SectionSpec(Strict):
     )
     stress_concentration: float = Field(1.0, ge=1, description="Stress concentration factor at the fitting")
     bending: Literal["stranded-wire", "none"] = Field(
-        "stranded-wire", description="Bending stress from the end moment, or none"
+        "stranded-wire",
+        description="Bending stress from the end moment (one strand wire at the strand's curvature M / EI_eff: "
+        "sigma_b = E_w d_w M / (2 EI_eff), E_w 110 GPa assumed), or none",
+    )
+    ei_eff_nm2: float | None = Field(
+        None,
+        gt=0,
+        le=1e3,
+        description="With stranded-wire bending: the strand's effective bending stiffness [N m^2]; default "
+        "(null) the Bz II 10 mm^2 dropper wire's 0.0227 N m^2, whatever area_mm2 is, so give it for another wire",
+    )
+    strand_wire_diameter_mm: float | None = Field(
+        None,
+        gt=0,
+        le=10,
+        description="With stranded-wire bending: the diameter of one strand wire [mm]; default (null) 0.5 mm, "
+        "an assumption for the Bz II 10 mm^2 wire (49 wires)",
     )
 
 

@@ -334,6 +334,27 @@ def test_fatigue_of_counted_cycles_and_stress_curves(client: TestClient) -> None
     )
     assert r.json()["critical_fibre"] == lib.critical_fibre == max(lib.damage_by_fibre, key=lib.damage_by_fibre.get)
     assert r.json()["damage_per_passage"] == pytest.approx(lib.damage_per_passage, rel=1e-12)
+    # another wire's strand: its EI_eff and strand-wire diameter reach the section (the area alone
+    # kept the 10 mm^2 wire's bending whatever it was)
+    strand = {"area_mm2": 25.0, "ei_eff_nm2": 0.1, "strand_wire_diameter_mm": 0.8}
+    r = client.post(
+        "/v1/fatigue",
+        json={
+            "force_n": [80, 120, 60, 140, 80],
+            "moment_nm": [0, 0.01, -0.01, 0.02, 0],
+            "fatigue": {"curve": "illustrative-dropper-wire-stress-k5", "section": strand},
+        },
+    )
+    assert r.status_code == 200, r.text
+    own = assess_history(
+        [80, 120, 60, 140, 80],
+        [0, 0.01, -0.01, 0.02, 0],
+        curve=preset_curve("illustrative-dropper-wire-stress-k5"),
+        section=Section.stranded_wire(area_m2=25e-6, ei_eff_nm2=0.1, wire_diameter_m=0.8e-3),
+        residue="repeat",
+    )
+    assert r.json()["damage_per_passage"] == pytest.approx(own.damage_per_passage, rel=1e-12)
+    assert own.damage_per_passage != pytest.approx(lib.damage_per_passage, rel=0.1)
 
 
 def test_non_finite_samples_answer_422(client: TestClient) -> None:
@@ -625,6 +646,11 @@ OWN_K2 = {**CUSTOM_N, "k2": 3.0}
         ({"force_n": [0, 100, 0], "moment_nm": [0, 1, 0], "fatigue": STRESS_NONE}, ["body", "moment_nm"], "ignored"),
         ({"cycles": {"ranges": [100], "counts": [1]}, "moment_nm": [0, 1, 0]}, ["body", "moment_nm"], "no moment"),
         ({"force_n": [0, 100, 0], "fatigue": {"section": {"area_mm2": 5}}}, ["body", "fatigue", "section"], "ignored"),
+        (
+            {"force_n": [0, 100, 0], "fatigue": {**STRESS_NONE, "section": {"bending": "none", "ei_eff_nm2": 0.1}}},
+            ["body", "fatigue", "section", "ei_eff_nm2"],
+            "ignored",
+        ),
         (
             {
                 "cycles": {"ranges": [100], "counts": [1]},
