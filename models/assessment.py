@@ -513,7 +513,8 @@ def draw_key(name: str) -> int:
 
 def member_draws(a: Assessment, type_index: int, member: int) -> MemberDraws:
     """The draws of member ``member`` of train type ``type_index`` (module docstring): from a
-    generator seeded by (seed, crc32 of the type's name, member) only."""
+    generator seeded by (seed, crc32 of the type's name, member), drawn in a fixed order (the
+    speed, a static force per pantograph, a sideways state per dropper of the line)."""
     tt = a.traffic[type_index]
     key = (draw_key(tt.name), int(member))
     rng = np.random.default_rng(np.random.SeedSequence(entropy=a.ensemble.seed, spawn_key=key))
