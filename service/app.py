@@ -155,6 +155,22 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
             headers={"Retry-After": "30"},
         )
 
+    @app.exception_handler(FileNotFoundError)
+    async def results_missing(request: Request, exc: FileNotFoundError) -> Response:
+        """A done job's result file gone from the volume: the job becomes failed, saying so, and
+        its request submitted again runs it again (409 like any result of a job not succeeded);
+        any other missing file is an internal error."""
+        job_id = store.job_of_result_file(exc.filename)
+        if job_id is None:
+            return await internal_error(request, exc)
+        msg = (
+            f"the result files of job {job_id} are missing from the data volume ({Path(exc.filename).name}: restored "
+            "in part, or removed by hand); the job is now failed: submit its request again to run it again"
+        )
+        store.mark_results_lost(job_id, msg)
+        log.warning(json_line(event="results_missing", job_id=job_id, path=str(exc.filename)))
+        return ErrorResponse(status_code=409, content=error_body([], msg, "results_missing"))
+
     @app.exception_handler(RequestValidationError)
     async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
         return ErrorResponse(status_code=422, content={"detail": validation_details(exc.errors())})

@@ -10,6 +10,7 @@ request submitted again counts on from it and a worker of the purged run can nev
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import sqlite3
 import tempfile
@@ -140,6 +141,25 @@ class JobStore:
 
     def result_dir(self, job_id: str) -> Path:
         return self.results_dir / job_id
+
+    def job_of_result_file(self, path: str | os.PathLike[str] | None) -> str | None:
+        """The job whose result folder holds ``path`` (None for a path elsewhere)."""
+        if path is None:
+            return None
+        try:
+            parts = Path(path).resolve().relative_to(self.results_dir.resolve()).parts
+        except ValueError:
+            return None
+        return parts[0] if parts else None
+
+    def mark_results_lost(self, job_id: str, error: str) -> bool:
+        """succeeded -> failed for a job whose result files are gone from the volume (a partial
+        restore, a hand-cleaned folder), so that its request submitted again runs it again."""
+        with self._connect() as con:
+            cur = con.execute(
+                "UPDATE jobs SET status='failed', error=? WHERE id=? AND status='succeeded'", (error, job_id)
+            )
+            return cur.rowcount == 1
 
     # --- submission ---------------------------------------------------------------------------
 

@@ -252,3 +252,20 @@ def test_head_answers_every_get_with_its_headers_and_no_body(client: TestClient)
 def test_a_content_length_that_is_no_number_is_400(client: TestClient) -> None:
     r = client.post("/v1/fatigue", content=b"{}", headers={"content-type": "application/json", "content-length": "abc"})
     assert r.status_code == 400 and r.json()["detail"][0]["loc"] == ["header", "content-length"]
+
+
+def test_a_done_job_whose_result_files_are_gone_fails_saying_so_and_runs_again(client: TestClient) -> None:
+    """A partial restore of the volume left a succeeded job without its files: its results
+    answered 500 (FileNotFoundError), and the same request submitted again was that job."""
+    job = submit(client, 250)
+    store: JobStore = client.app.state.store  # type: ignore[attr-defined]
+    finish(store, job, files=False)
+    r = client.get(f"/v1/assessments/{job}/droppers")
+    assert r.status_code == 409, r.text
+    detail = r.json()["detail"][0]
+    assert detail["type"] == "results_missing" and "submit its request again" in detail["msg"]
+    status = client.get(f"/v1/assessments/{job}").json()
+    assert status["status"] == "failed" and "missing from the data volume" in status["error"]
+    assert client.get(f"/v1/assessments/{job}/arrays.npz").status_code == 409  # failed now, as any
+    again = client.post("/v1/assessments", json={"train": {"speed_kmh": 250}, "traffic": {"trains_per_day": 1}})
+    assert again.status_code == 202 and again.json()["id"] == job and again.json()["status"] == "queued"
