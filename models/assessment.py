@@ -410,6 +410,11 @@ class Assessment:
             known = set(line_dropper_ids(self.line))
             for i, d in enumerate(self.dropper_ids):
                 require(d in known, f"dropper_ids[{i}]", f"unknown dropper id {d!r} (ids are 'span-k', e.g. '5-3')")
+                require(
+                    d not in self.dropper_ids[:i],
+                    f"dropper_ids[{i}]",
+                    f"dropper {d!r} is asked for twice (the result holds each dropper once)",
+                )
         require(
             selected_droppers(self).size > 0,
             "dropper_ids",

@@ -199,6 +199,7 @@ def test_remaining_life_and_the_edges() -> None:
         # said when the assessment is built, not after a member's catenary ran (or never)
         ({"dropper_ids": ("9-9",)}, "dropper_ids[0]"),
         ({"dropper_ids": ("2-1", "2-99")}, "dropper_ids[1]"),  # was dropped silently
+        ({"dropper_ids": ("2-1", "2-2", "2-1")}, "dropper_ids[2]"),  # was another job of the same rows
         ({"dropper_ids": ()}, "dropper_ids"),
         ({"dropper_ids": ("1-1",), "dropper_spans": (2, 3)}, "dropper_ids"),  # was an IndexError
         ({"dropper_spans": (5, 9)}, "dropper_spans"),

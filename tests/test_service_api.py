@@ -73,6 +73,14 @@ def test_submission_answers_202_with_a_location_and_the_same_request_gives_the_s
     }
     r2 = client.post("/v1/assessments", json=same)
     assert r2.status_code == 202 and r2.json()["id"] == job["id"]
+    signed = body()
+    signed["train"] = {"speed_kmh": 300, "speed_sigma_kmh": -0.0}  # -0.0 is 0.0: the same request
+    assert (
+        client.post("/v1/assessments", json=signed).json()["id"]
+        == client.post("/v1/assessments", json={**signed, "train": {"speed_kmh": 300, "speed_sigma_kmh": 0.0}}).json()[
+            "id"
+        ]
+    )
     other = client.post("/v1/assessments", json=body(traffic={"trains_per_day": 101}))
     assert other.json()["id"] != job["id"]
     status = client.get(job["links"]["self"]).json()
@@ -178,6 +186,7 @@ BAD_ASSESSMENTS = [
     (body(fatigue={"safety_factor_life": 0.5}), ["fatigue", "safety_factor_life"]),
     (body(options={"time_step_s": 0.5}), ["options", "time_step_s"]),
     (body(options={"droppers": {"ids": ["99-1"]}}), ["options", "droppers", "ids", 0]),
+    (body(options={"droppers": {"ids": ["2-1", "2-1"]}}), ["options", "droppers", "ids", 1]),
     (body(options={"droppers": {"spans": [4, 2]}}), ["options", "droppers", "spans"]),
     (body(options={"analysis_spans": [0, 2]}), ["options", "analysis_spans"]),
     (body(line={"n_spans": 500}), ["line", "n_spans"]),

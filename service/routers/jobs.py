@@ -39,9 +39,20 @@ def status_fields(job: JobRecord) -> dict[str, Any]:
     }
 
 
+def _unsigned_zeros(value: Any) -> Any:
+    """``value`` with every -0.0 as 0.0 (equal numbers, one request: -0.0 made another job)."""
+    if isinstance(value, float):
+        return 0.0 if value == 0.0 else value
+    if isinstance(value, dict):
+        return {k: _unsigned_zeros(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_unsigned_zeros(v) for v in value]
+    return value
+
+
 def canonical(req: BaseModel, kind: str) -> tuple[str, str]:
     """The request with every default filled in, as sorted JSON, and its SHA-256 (kind-salted)."""
-    text = json.dumps(req.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    text = json.dumps(_unsigned_zeros(req.model_dump(mode="json")), sort_keys=True, separators=(",", ":"))
     return text, hashlib.sha256(f"{kind}:{text}".encode()).hexdigest()
 
 
