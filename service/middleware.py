@@ -94,7 +94,7 @@ def validation_details(errors: Sequence[Mapping[str, Any]]) -> list[dict[str, An
     items: list[dict[str, Any]] = [
         {
             "loc": [seg for seg in e.get("loc", ()) if not is_branch_label(seg)],
-            "msg": str(e.get("msg", "")),
+            "msg": str(e.get("msg", "")).removeprefix("Value error, "),  # pydantic's prefix of a validator's reason
             "type": str(e.get("type", "")),
             "text": isinstance(e.get("input"), str),
             "branch": any(is_branch_label(seg) for seg in e.get("loc", ())),

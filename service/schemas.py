@@ -465,7 +465,7 @@ MAX_MOMENT_NM = 1.0e4
 
 
 class CustomCurveSpec(Strict):
-    name: str = Field("custom", min_length=1, max_length=80, description="Label of the curve in the results")
+    name: Label = Field("custom", min_length=1, max_length=80, description="Label of the curve in the results")
     amplitude_unit: Literal["N", "MPa"] = Field(description="The curve's amplitude: load [N] or stress [MPa]")
     knee_amplitude: float = Field(gt=0, description="Amplitude at the knee, in amplitude_unit")
     knee_cycles: float = Field(
@@ -1171,12 +1171,14 @@ class WirePatch(Strict):
 
 
 class LineVariantSpec(LineSpec):
-    """A study variant's line: the fields that differ from the study's line (preset ignored); a
+    """A study variant's line: the fields that differ from the study's line (no preset); a
     wire gives only what changes (:class:`WirePatch`)."""
 
     model_config = ConfigDict(json_schema_extra=None)
 
-    preset: Literal["en50318-2002"] | None = Field(None, description="Ignored: a variant starts from the study's line")
+    preset: Literal["en50318-2002"] | None = Field(
+        None, description="Not taken (422 if given): a variant starts from the study's line"
+    )
     messenger: WirePatch | None = Field(None, description="What changes of the messenger")  # type: ignore[assignment]
     contact: WirePatch | None = Field(None, description="What changes of the contact wire")  # type: ignore[assignment]
 
@@ -1189,7 +1191,7 @@ class StudyVariant(Strict):
         json_schema_extra={"not": {"const": "base"}},
     )
     line: LineVariantSpec = Field(
-        description="Fields overriding the study's line (preset ignored), e.g. a CW tension alone "
+        description="Fields overriding the study's line (no preset: 422), e.g. a CW tension alone "
         "({'contact': {'tension_n': 25000}}: a wire's and the steady arm's other fields stay the line's; a "
         "stitch_wire is given whole); a variant's spans replace the line's uniform layout fields and its "
         "uniform layout fields replace the line's spans. The droppers (their ids) must stay the line's; "

@@ -676,6 +676,15 @@ def test_union_errors_name_the_field_not_the_branch(
     assert sorted((d["loc"], d["type"]) for d in r.json()["detail"]) == sorted(expected)
 
 
+def test_a_validators_reason_reads_without_pydantics_prefix(client: TestClient) -> None:
+    body = {"train": TRAIN, "traffic": {"types": [{"name": "a\u200bb", "train": TRAIN, "trains_per_day": 1}]}}
+    r = client.post("/v1/assessments", json=body)
+    assert r.status_code == 422
+    (detail,) = r.json()["detail"]
+    assert detail["loc"] == ["body", "traffic", "types", 0, "name"]
+    assert detail["msg"].startswith("must hold a visible character"), detail
+
+
 @pytest.mark.parametrize("n", [150, 20_000])
 def test_an_array_of_bad_values_lists_the_first_hundred_and_counts_the_rest(client: TestClient, n: int) -> None:
     """One error per element had no bound: a 6 MB array of strings answered 140 MB in 38 s."""

@@ -178,6 +178,10 @@ def test_bad_studies_answer_422(tmp_path: Path) -> None:
             ({**STUDY, "speeds_kmh": [230, 230]}, ["speeds_kmh"]),  # the same case twice (was accepted)
             ({**STUDY, "variants": [{"name": "low", "line": {"system_height_m": 0.5}}]}, ["variants", 0]),
             ({k: v for k, v in STUDY.items() if k != "traffic"}, ["traffic"]),
+            (  # a variant's preset would be ignored (was accepted)
+                {**STUDY, "variants": [{"name": "p", "line": {"preset": "en50318-2002"}}]},
+                ["variants", 0, "line", "preset"],
+            ),
         ]:
             r = c.post("/v1/studies", json=body)
             assert r.status_code == 422, r.text

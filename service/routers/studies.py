@@ -48,6 +48,13 @@ def create_study(
     names = [v.name for v in req.variants or []]
     if len(set(names)) != len(names) or "base" in names:
         raise SpecError(("variants",), "variant names must be distinct and not 'base'")
+    for i, v in enumerate(req.variants or []):
+        if "preset" in v.line.model_fields_set:
+            raise SpecError(
+                ("variants", i, "line", "preset"),
+                "a variant starts from the study's line, so its preset would be ignored: leave it out and give the "
+                "fields that differ (or study the other line as a study of its own)",
+            )
     known = jobs.known(store, response, req, KIND, router.prefix)
     if known is not None:  # the same request again: its job, without its lines' statics solved again
         return _status(known)
