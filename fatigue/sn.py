@@ -5,7 +5,10 @@ Definition (amplitudes, not ranges; ``Sa`` in the curve's ``amplitude_unit``, MP
     N(Sa) = N_D,P * (Sa / S_D) ** -k1    for Sa >= S_D
     N(Sa) = N_D,P * (Sa / S_D) ** -k2    for Sa <  S_D
 
-with the knee ``(N_D, S_D)`` and the slope below the knee ``k2`` fixed by the Miner variant:
+and, with a cut-off ``N_L`` (``cutoff_cycles``, e.g. EN 1993-1-9's 1e8), no damage below the
+cut-off amplitude ``S_L = S_D (N_L / N_D) ** (-1 / k2)`` (the median curve's amplitude at N_L,
+a fixed level whatever ``failure_probability``), with the knee ``(N_D, S_D)`` and the slope
+below the knee ``k2`` fixed by the Miner variant:
 
 * ``"original"``   : no damage below the knee (k2 = infinity, endurance limit S_D);
 * ``"elementary"`` : k2 = k1 (the Basquin line continued, no endurance limit);
@@ -71,6 +74,12 @@ class SNCurve:
     failure_probability: P in (0, 1) at which the curve is evaluated; 0.5 = median.
     illustrative: True for curves that are not measured (reported in every result).
     provenance: where the numbers come from.
+    cutoff_cycles: N_L > N_D, the cut-off below which amplitudes do no damage (None: none; needs
+    a finite slope below the knee, so not with Miner original, whose knee is the limit).
+
+    Eurocode 3 (EN 1993-1-9) detail category C, given as ranges there: ``knee_amplitude`` =
+    0.737 C / 2 at ``knee_cycles`` 5e6, ``k1`` 3, ``miner="custom"``, ``k2`` 5, ``cutoff_cycles``
+    1e8 (the curve's amplitude there is the code's Delta sigma_L / 2 = 0.405 C / 2).
     """
 
     name: str
@@ -84,6 +93,7 @@ class SNCurve:
     failure_probability: float = 0.5
     illustrative: bool = False
     provenance: str = ""
+    cutoff_cycles: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -118,6 +128,18 @@ class SNCurve:
                 f"shifts the knee to N_D,P = 10^{log_nd:.1f} cycles, outside the range of a float "
                 "(a scatter or a probability this extreme describes no usable curve)"
             )
+        if self.cutoff_cycles is not None:
+            set_(self, "cutoff_cycles", check_positive("cutoff_cycles", self.cutoff_cycles))
+            assert self.cutoff_cycles is not None
+            if not self.cutoff_cycles > self.knee_cycles:
+                raise ValueError(
+                    f"cutoff_cycles: must lie beyond the knee ({self.knee_cycles:g} cycles), got {self.cutoff_cycles:g}"
+                )
+            if math.isinf(self.slope_below_knee):
+                raise ValueError(
+                    "cutoff_cycles: Miner 'original' does no damage below the knee already (the knee is the "
+                    "limit); a cut-off needs a slope below the knee (elementary, haibach or a custom k2)"
+                )
         if not isinstance(self.illustrative, bool):
             raise ValueError("illustrative: must be a bool")
         if not isinstance(self.provenance, str):
@@ -134,6 +156,16 @@ class SNCurve:
             return 2.0 * self.k1 - 1.0
         assert self.k2 is not None  # enforced in __post_init__
         return self.k2
+
+    @property
+    def cutoff_amplitude(self) -> float:
+        """S_L: the amplitude below which a cycle does no damage (0 without a cut-off; S_D for
+        Miner original)."""
+        if math.isinf(self.slope_below_knee):
+            return self.knee_amplitude
+        if self.cutoff_cycles is None:
+            return 0.0
+        return self.knee_amplitude * (self.cutoff_cycles / self.knee_cycles) ** (-1.0 / self.slope_below_knee)
 
     @property
     def _life_exponent(self) -> float:
@@ -165,7 +197,8 @@ class SNCurve:
         return float(10.0**self.log10_knee_cycles_at_probability)
 
     def damage_per_cycle(self, amplitude: ArrayLike) -> NDArray[np.float64]:
-        """Damage 1/N(Sa) of one cycle at each amplitude (0 below the knee for Miner original;
+        """Damage 1/N(Sa) of one cycle at each amplitude (0 below the knee for Miner original and below
+        the cut-off amplitude with ``cutoff_cycles``;
         ``inf`` where the damage exceeds the largest float, see the module docstring)."""
         sa = np.asarray(amplitude, dtype=np.float64)
         if not np.isfinite(sa).all() or (sa < 0).any():
@@ -185,6 +218,8 @@ class SNCurve:
             with np.errstate(over="ignore", under="ignore"):
                 log10_d = slope[redo] * np.log10(ratio[redo]) - self.log10_knee_cycles_at_probability
                 d[redo] = np.power(10.0, log10_d)
+        if self.cutoff_cycles is not None:
+            d[sa < self.cutoff_amplitude] = 0.0
         return d
 
     def cycles_to_failure(self, amplitude: ArrayLike) -> NDArray[np.float64]:

@@ -292,6 +292,7 @@ def fatigue_from_spec(spec: FatigueSpec, prefix: Loc = ("fatigue",)) -> FatigueS
                 failure_probability=c.failure_probability,
                 illustrative=False,
                 provenance="given by the user",
+                cutoff_cycles=c.cutoff_cycles,
             )
     if spec.miner is not None:
         with at((*prefix, "miner"), lambda loc: ()):

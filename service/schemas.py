@@ -467,11 +467,22 @@ MAX_MOMENT_NM = 1.0e4
 class CustomCurveSpec(Strict):
     name: Label = Field("custom", min_length=1, max_length=80, description="Label of the curve in the results")
     amplitude_unit: Literal["N", "MPa"] = Field(description="The curve's amplitude: load [N] or stress [MPa]")
-    knee_amplitude: float = Field(gt=0, description="Amplitude at the knee, in amplitude_unit")
+    knee_amplitude: float = Field(
+        gt=0,
+        description="Amplitude at the knee, in amplitude_unit: half the range (a code that gives ranges, as EN "
+        "1993-1-9's Delta sigma_D, is halved here; the cycles' ranges are ranges)",
+    )
     knee_cycles: float = Field(
         ge=1, le=1e12, description="Cycles at the knee (1 to 1e12: a knee beyond describes no usable curve)"
     )
     k1: float = Field(ge=1, le=100, description="Basquin slope above the knee")
+    cutoff_cycles: float | None = Field(
+        None,
+        gt=1,
+        le=1e15,
+        description="Cut-off: amplitudes below the curve's amplitude at this many cycles do no damage (EN 1993-1-9: "
+        "1e8); beyond knee_cycles, with a slope below the knee (not Miner 'original'); null: none",
+    )
     k2: float | None = Field(
         None,
         ge=1,
@@ -1121,7 +1132,12 @@ class FatigueRequest(Strict):
 
 
 class FatigueResponse(BaseModel):
-    curve: dict[str, Any] = Field(description="The S-N curve used (name, unit, knee, slopes, provenance)")
+    curve: dict[str, Any] = Field(
+        description="The S-N curve used: name, amplitude_unit, the median knee (knee_amplitude, knee_cycles), k1, "
+        "k2 the slope below the knee in use (null: none, Miner original's no damage below the knee), the cut-off "
+        "(cutoff_cycles, cutoff_amplitude; null: none), scatter_tn and failure_probability with the knee's cycles "
+        "at that probability (knee_cycles_at_probability, what the damage uses), illustrative, provenance"
+    )
     illustrative: bool = Field(description="True when the curve is illustrative, not for design decisions")
     miner: str = Field(description="Miner variant below the knee: original, elementary, haibach or custom")
     mean_stress: str = Field(description="Mean-stress correction applied")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -108,3 +109,44 @@ def test_with_miner_replaces_only_the_variant() -> None:
         "N",
         c.name,
     )
+
+
+def test_a_eurocode_3_detail_category_with_its_cut_off_gives_the_codes_damage() -> None:
+    """EN 1993-1-9, detail category 36 (ranges there): N = 2e6 (36 / ds)^3 down to
+    ds_D = 36 (2/5)^(1/3) at 5e6, then N = 5e6 (ds_D / ds)^5 down to ds_L = ds_D (5e6/1e8)^(1/5)
+    at 1e8, no damage below. A spectrum of 1e6 cycles of 40 MPa, 1e7 of 22 and 1e8 of 10 (below
+    ds_L = 14.57 MPa): D = 1e6 / N(40) + 1e7 / N(22), by hand in ranges; the curve takes amplitudes."""
+    from fatigue import assess_cycles
+
+    ds_d = 36.0 * (2.0 / 5.0) ** (1.0 / 3.0)
+    ds_l = ds_d * (5e6 / 1e8) ** (1.0 / 5.0)
+    by_hand = 1e6 / (2e6 * (36.0 / 40.0) ** 3) + 1e7 / (5e6 * (ds_d / 22.0) ** 5)
+    ec3 = SNCurve("EC3 36", knee_amplitude=ds_d / 2, knee_cycles=5e6, k1=3.0, miner="custom", k2=5.0, cutoff_cycles=1e8)
+    assert ec3.cutoff_amplitude == pytest.approx(ds_l / 2, rel=1e-14)
+    assert ds_l == pytest.approx(14.57, abs=0.01) and by_hand == pytest.approx(1.4709, abs=1e-4)
+    d = assess_cycles([40.0, 22.0, 10.0], [0.0, 0.0, 0.0], [1e6, 1e7, 1e8], curve=ec3).damage_per_passage
+    assert d == pytest.approx(by_hand, rel=1e-12)
+    without = dataclasses.replace(ec3, cutoff_cycles=None)  # the 1e8 cycles of 10 MPa count then
+    extra = 1e8 / (5e6 * (ds_d / 10.0) ** 5)
+    assert assess_cycles([40.0, 22.0, 10.0], [0.0] * 3, [1e6, 1e7, 1e8], curve=without).damage_per_passage == (
+        pytest.approx(by_hand + extra, rel=1e-12)
+    )
+    # just above the cut-off a cycle does the sloped damage, just below none
+    sa_l = ec3.cutoff_amplitude
+    assert ec3.damage_per_cycle([sa_l * (1 + 1e-9)])[0] == pytest.approx(1e-8, rel=1e-7)
+    assert ec3.damage_per_cycle([sa_l * (1 - 1e-9)])[0] == 0.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"cutoff_cycles": 1e5}, "beyond the knee"),
+        ({"cutoff_cycles": -1.0}, "cutoff_cycles"),
+        ({"cutoff_cycles": 1e8, "miner": "original"}, "the knee is the limit"),
+    ],
+)
+def test_a_cut_off_that_is_no_cut_off_is_refused(kwargs: dict[str, object], words: str) -> None:
+    with pytest.raises(ValueError, match=rf"^cutoff_cycles: .*{words}|^cutoff_cycles"):
+        SNCurve("c", **{**KNEE, **kwargs})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=words):
+        SNCurve("c", **{**KNEE, **kwargs})  # type: ignore[arg-type]

@@ -740,3 +740,25 @@ def test_a_train_beyond_70_percent_of_the_wave_speed_is_flagged() -> None:
 
     assert not any("wave speed" in w for w in warnings_for(300))
     assert any(w.startswith("train type 'train': 320 km/h is 73 %") for w in warnings_for(320))
+
+
+def test_a_eurocode_3_curve_with_its_cut_off_over_http(client: TestClient) -> None:
+    """Detail category 36 given as amplitudes (half EN 1993-1-9's ranges) with the cut-off at 1e8:
+    the damage of the code (tests/test_fatigue_sn.py by hand), and the curve reported with it."""
+    ds_d = 36.0 * (2.0 / 5.0) ** (1.0 / 3.0)
+    curve = {"amplitude_unit": "MPa", "knee_amplitude": ds_d / 2, "knee_cycles": 5e6, "k1": 3.0, "k2": 5.0}
+    cycles = {"ranges": [40.0, 22.0, 10.0], "counts": [1e6, 1e7, 1e8]}
+    r = client.post("/v1/fatigue", json={"cycles": cycles, "fatigue": {"curve": {**curve, "cutoff_cycles": 1e8}}})
+    assert r.status_code == 200, r.text
+    by_hand = 1e6 / (2e6 * (36.0 / 40.0) ** 3) + 1e7 / (5e6 * (ds_d / 22.0) ** 5)
+    assert r.json()["damage_per_passage"] == pytest.approx(by_hand, rel=1e-12)
+    reported = r.json()["curve"]
+    assert reported["cutoff_cycles"] == 1e8 and reported["cutoff_amplitude"] == pytest.approx(14.57 / 2, abs=0.01)
+    assert (reported["scatter_tn"], reported["failure_probability"], reported["knee_cycles_at_probability"]) == (
+        1.0,
+        0.5,
+        5e6,
+    )
+    bad = {"cycles": cycles, "fatigue": {"curve": {**curve, "k2": None, "cutoff_cycles": 1e8}, "miner": "original"}}
+    r = client.post("/v1/fatigue", json=bad)
+    assert r.status_code == 422 and "the knee is the limit" in r.json()["detail"][0]["msg"], r.text

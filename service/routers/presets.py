@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Literal
 
 from fastapi import APIRouter
@@ -49,6 +50,8 @@ def all_presets() -> dict[str, list[dict[str, Any]]]:
             "name": name,
             "illustrative": c.illustrative,
             "values": {k: v for k, v in _plain(c).items() if k != "provenance"},
+            # values.k2 is the curve's own (null: fixed by its miner); this is the slope in use (null: none)
+            "slope_below_knee": c.slope_below_knee if math.isfinite(c.slope_below_knee) else None,
             "provenance": c.provenance,
         }
         for name, c in PRESET_CURVES.items()
