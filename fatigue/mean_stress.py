@@ -43,7 +43,8 @@ class MeanStressCorrection:
     """Mean-stress correction and its parameters.
 
     ``ultimate`` (Su, in the S-N curve's unit) is required by, and only allowed with, Goodman and
-    Gerber; ``walker_gamma`` (0 < gamma <= 1; 0.5 is SWT, 1 is no correction) likewise for Walker.
+    Gerber; ``walker_gamma`` (0 < gamma <= 1; 0.5 is SWT, 1 leaves Sa as it is, but a cycle entirely in
+    compression, Smax <= 0, still does no damage, as with every exponent) likewise for Walker.
     """
 
     method: MeanStressMethod = "none"
