@@ -166,9 +166,13 @@ def run_job(data_dir: str, job_id: str, attempt: int, timeout_s: float) -> str:
 
 
 def _worker_init() -> None:  # pragma: no cover - runs in the workers
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # one BLAS thread, as the member processes (the environment variables were set here after
+    # numpy had started OpenBLAS with two threads: they changed nothing)
+    from threadpoolctl import threadpool_limits
+
     from models._process import end_with_parent
+
+    threadpool_limits(limits=1)
 
     from .logs import configure
     from .settings import get_settings
