@@ -9,7 +9,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 import fastapi_offline
-from fastapi import FastAPI, Request, Response
+from fastapi import Depends, FastAPI, Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html, get_swagger_ui_oauth2_redirect_html
 from fastapi.responses import HTMLResponse, JSONResponse
@@ -18,6 +18,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from . import __version__, openapi
 from .convert import SpecError
+from .deps import refuse_unknown_query
 from .metrics import Metrics
 from .middleware import (
     ErrorResponse,
@@ -135,6 +136,7 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
         lifespan=lifespan,
         docs_url=None,  # served below from local assets: the docs work offline
         redoc_url=None,
+        dependencies=[Depends(refuse_unknown_query)],
     )
     app.state.settings = settings
     app.state.store = store

@@ -5,10 +5,35 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import Depends, Request
+from fastapi.dependencies.models import Dependant
+from fastapi.exceptions import RequestValidationError
+from fastapi.routing import APIRoute
 
 from .runner import JobRunner
 from .settings import Settings
 from .store import JobStore
+
+
+def refuse_unknown_query(request: Request) -> None:
+    """422 for a query parameter the endpoint does not take: it would be ignored (a misspelled
+    ``max_point=10`` gave every history at the default resolution), located at it."""
+    route = request.scope.get("route")
+    if not isinstance(route, APIRoute):
+        return
+    known = _query_names(route.dependant)
+    for name in request.query_params:
+        if name not in known:
+            takes = ", ".join(sorted(known)) or "none"
+            reason = f"this endpoint takes no query parameter {name!r} (it would be ignored); it takes: {takes}"
+            raise RequestValidationError([{"loc": ("query", name), "msg": reason, "type": "extra_forbidden"}])
+
+
+def _query_names(dependant: Dependant) -> set[str]:
+    """The query parameters of an endpoint and of its dependencies."""
+    names = {param.alias for param in dependant.query_params}
+    for sub in dependant.dependencies:
+        names |= _query_names(sub)
+    return names
 
 
 def get_store(request: Request) -> JobStore:

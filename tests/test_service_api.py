@@ -762,3 +762,21 @@ def test_a_eurocode_3_curve_with_its_cut_off_over_http(client: TestClient) -> No
     bad = {"cycles": cycles, "fatigue": {"curve": {**curve, "k2": None, "cutoff_cycles": 1e8}, "miner": "original"}}
     r = client.post("/v1/fatigue", json=bad)
     assert r.status_code == 422 and "the knee is the limit" in r.json()["detail"][0]["msg"], r.text
+
+
+@pytest.mark.parametrize(
+    ("url", "name"),
+    [
+        ("/v1/simulations/s123/histories?name=contact_force_n&max_point=10", "max_point"),  # misspelled
+        ("/v1/simulations/s123/plots/dropper-force.png?dropper=2-1", "dropper"),  # not of one dropper here
+        ("/v1/assessments?limit=5&stauts=queued", "stauts"),
+        ("/health?verbose=1", "verbose"),
+    ],
+)
+def test_a_query_parameter_the_endpoint_does_not_take_is_422(client: TestClient, url: str, name: str) -> None:
+    """It was ignored: a misspelled max_point gave every history at the default resolution."""
+    r = client.get(url)
+    assert r.status_code == 422, r.text
+    (detail,) = r.json()["detail"]
+    assert detail["loc"] == ["query", name] and "would be ignored" in detail["msg"], detail
+    assert client.get("/v1/assessments?limit=5&status=queued").status_code == 200  # the ones it takes
