@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 import sqlite3
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -112,6 +113,18 @@ def add_offline_docs(app: FastAPI) -> None:
         )
 
 
+def allowed_methods(app: FastAPI, path: str) -> list[str]:
+    """The methods the API documents at ``path`` (its OpenAPI paths; HEAD with GET)."""
+    methods: set[str] = set()
+    for template, operations in app.openapi().get("paths", {}).items():
+        pattern = re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template))
+        if re.fullmatch(pattern, path):
+            methods |= {m.upper() for m in operations if m in ("get", "put", "post", "delete", "patch")}
+    if "GET" in methods:
+        methods.add("HEAD")
+    return sorted(methods)
+
+
 def create_app(settings: Settings | None = None, *, start_runner: bool = True) -> FastAPI:
     """Build the app; ``start_runner=False`` gives an app without workers (for tests)."""
     settings = settings or get_settings()
@@ -185,10 +198,13 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
         else:
             msg = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
         kind = ERROR_TYPES.get(exc.status_code, "http_error")
+        headers = getattr(exc, "headers", None)
+        if exc.status_code == 405:  # Allow: every route's methods at this path (Starlette gives the first's)
+            headers = {**(headers or {}), "Allow": ", ".join(allowed_methods(app, request.url.path))}
         return ErrorResponse(
             status_code=exc.status_code,
             content=error_body(["body"] if exc.status_code == 413 else list(getattr(exc, "loc", ())), msg, kind),
-            headers=getattr(exc, "headers", None),
+            headers=headers,
         )
 
     app.add_exception_handler(Exception, internal_error)

@@ -247,6 +247,9 @@ def test_head_answers_every_get_with_its_headers_and_no_body(client: TestClient)
         assert head.status_code == got.status_code and head.content == b"", path
     assert client.head("/v1/assessments/nope").status_code == 404
     assert client.post("/health").status_code == 405
+    # Allow lists every method at the path (a job's GET, HEAD and DELETE; Starlette named one route's)
+    r = client.put(f"/v1/assessments/{job}")
+    assert r.status_code == 405 and r.headers["allow"] == "DELETE, GET, HEAD", r.headers
 
 
 def test_a_content_length_that_is_no_number_is_400(client: TestClient) -> None:
