@@ -146,11 +146,12 @@ def _damage(cycles: Cycles, curve: SNCurve, ms: MeanStressCorrection, sf: float,
     if not np.isfinite(d).all():
         i = int(np.flatnonzero(~np.isfinite(d))[0])
         raise _overflow(field, f"the damage of a cycle of amplitude {sa[i] / sf:g} {curve.amplitude_unit}", curve, sf)
-    # cycles the curve damages (above the knee, or below it with a finite slope) whose damage is
-    # below the smallest float while no cycle's is above it: the passage's life would overflow, as
-    # in _life (one such cycle beside damaging ones adds nothing a float can hold: Miner's sum is
-    # additive, and the passage's damage and life are those of the others)
-    damaging = (sa_eq > 0.0) & ((sa_eq >= curve.knee_amplitude) | math.isfinite(curve.slope_below_knee))
+    # cycles the curve damages (at or above its cut-off amplitude: the knee for Miner original, 0
+    # for a sloped curve without a cut-off) whose damage is below the smallest float while no
+    # cycle's is above it: the passage's life would overflow, as in _life (one such cycle beside
+    # damaging ones adds nothing a float can hold: Miner's sum is additive, and the passage's
+    # damage and life are those of the others)
+    damaging = (sa_eq > 0.0) & (sa_eq >= curve.cutoff_amplitude)
     lost = damaging & (d == 0.0)
     if lost.any() and not (d > 0.0).any():
         i = int(np.flatnonzero(lost)[0])

@@ -236,9 +236,10 @@ class SNCurve:
         replace the slope explicitly with ``with_miner("custom", k2=...)``.
         """
         if self.miner == "custom" and miner != "custom":
+            named = replace(self, miner=miner, k2=None, cutoff_cycles=None)  # its slope only (a cut-off may not fit it)
             raise ValueError(
                 f"miner: curve {self.name!r} gives its own slope below the knee, k2 = {self.k2:g}; "
-                f"Miner {miner!r} would replace it (k2 = {replace(self, miner=miner, k2=None).slope_below_knee:g}): "
+                f"Miner {miner!r} would replace it (k2 = {named.slope_below_knee:g}): "
                 "keep the curve's k2 (no Miner override) or give the curve without k2"
             )
         return replace(self, miner=miner, k2=k2)

@@ -249,8 +249,12 @@ def design_droppers(line: Line, mesh: Mesh, asm: Assembled) -> tuple[DropperDesi
     length = line.system_height_m + w_mw[top] - w_cw[dof(dn, CW)] - dropper_force / line.dropper_stiffness_n_m
     short = _line_first(mesh, np.flatnonzero(length <= 0))
     if short.size:
-        d = int(short[0])
-        if mesh.dropper_on_stitch is not None and mesh.dropper_on_stitch[d]:
+        on_stitch = (
+            np.zeros(mesh.dropper_nodes.size, dtype=bool) if mesh.dropper_on_stitch is None else mesh.dropper_on_stitch
+        )
+        messenger_short = short[~on_stitch[short]]
+        d = int(messenger_short[0] if messenger_short.size else short[0])
+        if not messenger_short.size:  # only droppers hanging from the stitch wire: its tension, not the height
             assert line.stitch_wire is not None
             raise ValueError(
                 f"stitch_wire.tension_n: the stitch wire sags too far at {line.stitch_wire.tension_n:g} N: "

@@ -150,3 +150,18 @@ def test_a_cut_off_that_is_no_cut_off_is_refused(kwargs: dict[str, object], word
         SNCurve("c", **{**KNEE, **kwargs})  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=words):
         SNCurve("c", **{**KNEE, **kwargs})  # type: ignore[arg-type]
+
+
+def test_loads_all_below_the_cut_off_do_no_damage_and_are_no_error() -> None:
+    """They were refused as a life beyond the float range (the check took every cycle below the
+    knee of a sloped curve as damaging): a quiet dropper failed its whole assessment."""
+    from fatigue import assess_cycles
+
+    ec3 = SNCurve("EC3 36", knee_amplitude=13.26, knee_cycles=5e6, k1=3.0, miner="custom", k2=5.0, cutoff_cycles=1e8)
+    res = assess_cycles([10.0], [0.0], [1e8], curve=ec3)
+    assert res.damage_per_passage == 0.0 and res.infinite_life
+    quiet = assess_history([80.0, 81.0, 80.0, 81.0, 80.0], curve=dataclasses.replace(ec3, amplitude_unit="N"))
+    assert quiet.damage_per_passage == 0.0
+    # a Miner override of its own k2 is refused for the slope, not for the cut-off it carries
+    with pytest.raises(ValueError, match=r"^miner: curve 'EC3 36' gives its own slope"):
+        ec3.with_miner("original")

@@ -216,6 +216,9 @@ def test_a_stitch_wire_too_slack_for_its_droppers_is_blamed_on_its_tension() -> 
     slack = dataclasses.replace(stitched, stitch_wire=dataclasses.replace(COMPARISON_STITCH, tension_n=100.0))
     with pytest.raises(ValueError, match=r"^stitch_wire\.tension_n: .*\(span 1\), hanging from it"):
         build_model(slack)
+    # a system height too small for the messenger's droppers too is the height's fault, whatever the stitch
+    with pytest.raises(ValueError, match=r"^system_height_m: 0\.3 m is too small"):
+        build_model(dataclasses.replace(stitched, system_height_m=0.3))
 
 
 def test_the_multibody_clamps_of_a_stitch_dropper_see_the_stitch_wire() -> None:
