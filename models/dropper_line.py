@@ -153,8 +153,11 @@ def spliced_history(
 
     ``name``: "top_force", "bottom_force", "top_moment" or "bottom_moment". Inside the window
     the multibody extremes of every output interval; before and after it, where the dropper is
-    taut, the FEM's spring force (plus the dropper's weight at the top, which the massless FEM
-    spring does not carry) or, for moments, the multibody's value at the window's edge.
+    taut, the FEM's spring force plus half the dropper's weight at the top and minus half at the
+    bottom (the massless FEM spring carries the chain's mean tension: the static forces at the
+    chain's ends are the FEM's -+ half its weight, so the history is continuous at the window's
+    edges; before, the whole weight at the top and none at the bottom left a step of half the
+    weight, 0.2-0.4 N, at each edge) or, for moments, the multibody's value at the window's edge.
 
     ``steps``: only these catenary steps of it (the same values as slicing the whole record),
     from at or before the window's first to at or after its last (:func:`multibody_steps`).
@@ -168,10 +171,9 @@ def spliced_history(
     if name.endswith("force"):
         fem = catenary.dropper_force_n
         before, after = fem.row(idx, lo, first), fem.row(idx, stop, hi)
-        if name == "top_force":
-            weight = result.static_top_force_n[k] - result.static_bottom_force_n[k]
-            before, after = before + weight, after + weight
-        return np.concatenate([before, window, after])
+        half_weight = 0.5 * (result.static_top_force_n[k] - result.static_bottom_force_n[k])
+        offset = half_weight if name == "top_force" else -half_weight
+        return np.concatenate([before + offset, window, after + offset])
     return np.concatenate([np.full(first - lo, window[0]), window, np.full(hi - stop, window[-1])])
 
 

@@ -16,8 +16,10 @@ from models.dropper_line import (
     compare_with_fem,
     dropper_windows,
     infer_dropper_stiffness_n_m,
+    multibody_steps,
     plot_comparison,
     simulate_line,
+    spliced_history,
 )
 from models.dynamics import SimulationSettings, simulate
 from models.en50318 import run_reference
@@ -74,6 +76,21 @@ def test_statics_match_the_fem_up_to_the_weight(line_run, catenary) -> None:
         # straight under tension, take 0.01 N (0 without an imperfection, 7e-11 N)
         assert 0.5 * (res.static_top_force_n[k] + res.static_bottom_force_n[k]) == pytest.approx(f0, abs=0.02)
         assert res.static_top_force_n[k] - res.static_bottom_force_n[k] == pytest.approx(weight * 29 / 30, rel=1e-3)
+
+
+def test_the_spliced_history_is_continuous_where_the_window_opens(line_run, catenary) -> None:
+    """The FEM spring carries the chain's mean tension: outside the window the top force is the
+    FEM's plus half the dropper's weight and the bottom's minus half, so the history does not step
+    where the chain takes over (the whole weight at the top and none at the bottom stepped by half
+    the weight, 0.2-0.4 N, at every edge)."""
+    res = line_run
+    for k, d in enumerate(SELECTION):
+        first, _ = multibody_steps(res, catenary, k)
+        half_weight = 0.5 * 0.0885 * catenary.dropper_length_m[d] * 9.81 * 29 / 30
+        for end in ("top", "bottom"):
+            history = spliced_history(res, catenary, k, f"{end}_force")
+            jump = history[first] - history[first - 1]  # the chain's first sample against the FEM's last
+            assert abs(jump) < 0.25 * half_weight, (d, end, jump, half_weight)
 
 
 def test_multibody_agrees_while_taut_and_differs_at_retightening(line_run, catenary, tmp_path: Path) -> None:
