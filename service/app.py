@@ -178,11 +178,12 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
         job_id = store.job_of_result_file(exc.filename)
         if job_id is None:
             return await internal_error(request, exc)
-        msg = (
-            f"the result files of job {job_id} are missing from the data volume ({Path(exc.filename).name}: restored "
-            "in part, or removed by hand); the job is now failed: submit its request again to run it again"
-        )
-        store.mark_results_lost(job_id, msg)
+        missing = f"the result files of job {job_id} are missing from the data volume ({Path(exc.filename).name}"
+        msg = f"{missing}: restored in part, or removed by hand); the job is now failed: submit its request again"
+        if not store.mark_results_lost(job_id, msg):  # purged or queued again meanwhile: say what it is now
+            job = store.get(job_id)
+            now = "gone" if job is None else job.status
+            msg = f"{missing}); the job is {now} now: see GET of the job"
         log.warning(json_line(event="results_missing", job_id=job_id, path=str(exc.filename)))
         return ErrorResponse(status_code=409, content=error_body([], msg, "results_missing"))
 

@@ -22,7 +22,6 @@ from models.assessment import (
     InService,
     TrainType,
     default_speed_sigma_m_s,
-    draw_key,
     line_dropper_ids,
     select_droppers,
 )
@@ -379,14 +378,6 @@ def train_types_from_request(req: AssessmentRequest) -> tuple[TrainType, ...]:
         for i, spec in enumerate(traffic.types):
             if spec.name in names[:i]:
                 raise SpecError(("traffic", "types", i, "name"), f"duplicate train type name {spec.name!r}")
-            twin = next((other for other in names[:i] if draw_key(other) == draw_key(spec.name)), None)
-            if twin is not None:
-                raise SpecError(
-                    ("traffic", "types", i, "name"),
-                    f"train type name {spec.name!r} has the same draw key (CRC-32 {draw_key(spec.name)}) as {twin!r}: "
-                    "their members would draw the same speeds and sideways states, which the standard error takes as "
-                    "independent; rename one",
-                )
             out.append(
                 train_type(
                     spec.name,

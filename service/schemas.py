@@ -1054,7 +1054,9 @@ class CyclesSpec(Strict):
         description="Cycle ranges (max - min), in the curve's unit; as many as counts (and means)"
     )
     means: list[Annotated[float, Field(ge=-MAX_FORCE_N, le=MAX_FORCE_N)]] | None = Field(
-        None, description="Cycle means, in the curve's unit; as many as ranges"
+        None,
+        description="Cycle means, in the curve's unit; as many as ranges. Null: every mean 0, so it is required "
+        "with a mean-stress correction (422 otherwise: the correction would change nothing)",
     )
     counts: list[Annotated[float, Field(ge=0)]] = Field(
         description="Cycles of each range (0.5 for a half cycle); as many as ranges"

@@ -157,7 +157,8 @@ class JobStore:
         restore, a hand-cleaned folder), so that its request submitted again runs it again."""
         with self._connect() as con:
             cur = con.execute(
-                "UPDATE jobs SET status='failed', error=? WHERE id=? AND status='succeeded'", (error, job_id)
+                "UPDATE jobs SET status='failed', error=?, summary_json=NULL WHERE id=? AND status='succeeded'",
+                (error, job_id),
             )
             return cur.rowcount == 1
 

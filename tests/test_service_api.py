@@ -113,6 +113,28 @@ def test_the_same_request_again_is_its_job_without_being_validated_again(
         client.post("/v1/assessments", json=body())
 
 
+def test_a_study_beyond_the_passage_limit_is_refused_before_any_statics(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The count needs no model: it was found after every line's statics (13 s on a large study)."""
+    import service.routers.studies as study_routes
+
+    def no_statics(*_: object) -> None:
+        raise AssertionError("statics solved")
+
+    monkeypatch.setattr(study_routes, "check_statics", no_statics)
+    study = {
+        "line": {"preset": "en50318-2002"},
+        "speeds_kmh": [200 + 10 * i for i in range(9)],
+        "traffic": {"trains_per_day": 10},
+        "options": {"ensemble": {"members": 64}},
+    }
+    r = client.post("/v1/studies", json=study)
+    assert r.status_code == 422, r.text
+    (detail,) = r.json()["detail"]
+    assert detail["loc"] == ["body", "speeds_kmh"] and "DROPPERLIFE_MAX_MEMBER_RUNS" in detail["msg"], detail
+
+
 def test_cancel_a_queued_job_and_resubmit_it(client: TestClient) -> None:
     job = client.post("/v1/assessments", json=body()).json()
     r = client.delete(f"/v1/assessments/{job['id']}")

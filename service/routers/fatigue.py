@@ -185,13 +185,6 @@ def assess_fatigue(
             ("fatigue", "section"),
             "only used to turn a force history into stress; cycles are given in the curve's unit",
         )
-    if cyc.means is None and setup.mean_stress.method != "none":
-        raise SpecError(
-            ("cycles", "means"),
-            f"required with mean_stress {setup.mean_stress.method!r}: without the cycles' means the correction "
-            "would read every cycle as fully reversed (mean 0) and change nothing; give the means, or mean_stress "
-            "'none'",
-        )
     if cyc.means is not None and len(cyc.means) != len(cyc.ranges):
         raise SpecError(("cycles", "means"), "must have as many values as ranges")
     if len(cyc.counts) != len(cyc.ranges):
