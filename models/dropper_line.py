@@ -66,6 +66,15 @@ LINE_SETTINGS = ChainSettings(output_step_s=5.0e-4, lateral_step_s=5.0e-3)
 """Line-mode defaults: samples every 0.5 ms (extremes over every step kept), shapes every 5 ms."""
 
 
+MIN_LEAD_S = 0.2
+"""The shortest lead of a dropper's window before its first slack [s]. Measured on the EN 50318
+line at 300 km/h, every dropper's damage against the default 0.25 s: lead 0.26 s x 0.97-1.03,
+0.20 s x 0.93-1.13, 0.50 s x 0.93-1.09, the whole record x 0.90-1.09 (the spread of a slack
+dropper's snaps), but 0.15 s x 0.50-1.54 and 0.10 s x 0.55-2.79: the chain starts from its static
+shape and its bow at the first slack is then short of the whole record's (a mid-node 328 / 192 um
+against 425 um)."""
+
+
 @dataclass(frozen=True)
 class LineWindow:
     """How each dropper's window is cut from the catenary record.
@@ -85,6 +94,8 @@ class LineWindow:
 
     basis: str = "slack"
     lead_s: float = 0.25
+    """At least :data:`MIN_LEAD_S`: the chain starts from its static shape, and needs the lead to
+    take up the bow the moving clamps give it before the dropper goes slack (docs/dropper.md)."""
     settle_s: float = 0.3
     slack_margin_m: float = 0.0
     threshold_m: float = 5.0e-4
@@ -92,6 +103,13 @@ class LineWindow:
     def __post_init__(self) -> None:
         require(self.basis in ("slack", "motion"), "basis", f"must be 'slack' or 'motion', got {self.basis!r}")
         require_non_negative(self.lead_s, "lead_s")
+        require(
+            self.lead_s >= MIN_LEAD_S,
+            "lead_s",
+            f"must be >= {MIN_LEAD_S:g} s, got {self.lead_s:g}: with a shorter lead the chain starts too close to "
+            "the slack, without the bow the moving clamps give it, and a dropper's damage moves by x 0.5-2.8 "
+            "(measured at 0.10-0.15 s on the EN 50318 line; docs/dropper.md)",
+        )
         require_non_negative(self.settle_s, "settle_s")
         require_non_negative(self.slack_margin_m, "slack_margin_m")
         require_positive(self.threshold_m, "threshold_m")

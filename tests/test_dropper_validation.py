@@ -83,6 +83,8 @@ def test_window_rejects() -> None:
         LineWindow(threshold_m=0.0)
     with pytest.raises(ValueError, match=r"^lead_s"):
         LineWindow(lead_s=-1.0)
+    with pytest.raises(ValueError, match=r"^lead_s: must be >= 0.2 s"):  # not converged below (docs/dropper.md)
+        LineWindow(lead_s=0.1)
     with pytest.raises(ValueError, match=r"^settle_s"):
         LineWindow(settle_s=-1.0)
     with pytest.raises(ValueError, match=r"^slack_margin_m"):
