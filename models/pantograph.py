@@ -41,6 +41,11 @@ MAX_SPEED_M_S = 250.0
 """900 km/h: above any train run on a catenary (the record, 574.8 km/h, is 160 m/s)."""
 MAX_OFFSET_M = 2000.0
 """The longest distance between two pantographs of one train (a double unit: about 200 m)."""
+MIN_SPACING_M = 1.0
+"""The least distance between two pantographs of one train [m]: a bound of plausibility, not a
+rule of any code. A pantograph's head alone is some 0.5 m along the track (two collector strips)
+and its base several metres, so two closer than 1 m are one pantograph given twice or a unit
+error (1e-300 m ran as two heads at one point: 144 mm of uplift against 66)."""
 PLAUSIBLE = "beyond any pantograph built; check the units"
 
 
@@ -250,9 +255,10 @@ class Train:
         offsets = self.pantograph_offsets_m
         for i in range(1, len(offsets)):
             require(
-                offsets[i] > offsets[i - 1],
+                offsets[i] >= offsets[i - 1] + MIN_SPACING_M,
                 f"pantograph_offsets_m[{i}]",
-                "offsets must be strictly increasing (pantographs listed front to back)",
+                f"offsets must increase by at least {MIN_SPACING_M:g} m (pantographs listed front to back; two heads "
+                "closer than that are one pantograph given twice or a unit error)",
             )
 
         for i, p in enumerate(self.pantographs):

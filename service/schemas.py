@@ -350,8 +350,8 @@ class PantographSpec(Strict):
     position_m: float = Field(
         0.0,
         ge=0,
-        description="Distance behind the leading pantograph [m]: 0 for the first pantograph listed, then strictly "
-        "increasing (pantographs listed front to back)",
+        description="Distance behind the leading pantograph [m]: 0 for the first pantograph listed, then "
+        "increasing by at least 1 m (pantographs listed front to back)",
     )
     aero_location: Literal["lowest_mass", "head", "split"] = Field(
         "lowest_mass",

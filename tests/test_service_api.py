@@ -190,6 +190,10 @@ BAD_ASSESSMENTS = [
         body(train={"speed_kmh": 300, "pantographs": [{"position_m": 0}, {"position_m": 0}]}),
         ["train", "pantographs", 1, "position_m"],
     ),
+    (  # two heads at one point (ran: 144 mm of uplift against 66)
+        body(train={"speed_kmh": 300, "pantographs": [{"position_m": 0}, {"position_m": 1e-300}]}),
+        ["train", "pantographs", 1, "position_m"],
+    ),
     (
         body(train={"speed_kmh": 300, "pantographs": [{"model": "nope"}]}),
         ["train", "pantographs", 0, "model"],
