@@ -110,6 +110,19 @@ def history_json(arrays: Mapping[str, npt.NDArray[Any]], name: str, step: int = 
     return {k: _values(v[::step]) for k, v in history_columns(arrays, name).items()}
 
 
+def history_envelope_json(
+    arrays: Mapping[str, npt.NDArray[Any]], name: str, step: int
+) -> dict[str, dict[str, list[float | None]]]:
+    """History ``name``'s columns as the least and greatest value of each bucket of ``step``
+    samples (bucket i from sample i step, the time of :func:`history_json`'s i-th point), so that
+    no peak is lost to the decimation; NaN (off the wire) only where the whole bucket is."""
+    out = {}
+    for k, v in history_columns(arrays, name).items():
+        starts = np.arange(0, v.size, step)
+        out[k] = {"min": _values(np.fmin.reduceat(v, starts)), "max": _values(np.fmax.reduceat(v, starts))}
+    return out
+
+
 def history_csv(arrays: Mapping[str, npt.NDArray[Any]], name: str) -> str:
     """History ``name`` at full resolution: ``time_s`` and its columns (an empty field while a
     pantograph is off the wire)."""

@@ -1499,11 +1499,20 @@ class DropperOut(BaseModel):
 class SimulationHistories(BaseModel):
     """Histories as columns: the CSV's columns (units in their names), decimated."""
 
-    step: int = Field(description="Every step-th stored sample is given (1: full resolution)")
-    time_s: list[float] = Field(description="Time [s]")
+    step: int = Field(
+        description="Every step-th stored sample is given (1: full resolution). What lies between is not: at the "
+        "default 2000 points on the reference run a dropper's peak force reads up to 16 N low, at 500 points the "
+        "contact force's 282 N peak 262 N; ask envelope=true for each bucket's extremes, or the CSV / NPZ"
+    )
+    time_s: list[float] = Field(description="Time [s] of each point (the start of its bucket of step samples)")
     histories: dict[str, dict[str, list[float | None]]] = Field(
-        description="Per history name, its columns (name with unit -> values); a contact force is null while "
-        "its pantograph is off the wire"
+        description="Per history name, its columns (name with unit -> values at time_s); a contact force is null "
+        "while its pantograph is off the wire"
+    )
+    envelopes: dict[str, dict[str, dict[str, list[float | None]]]] | None = Field(
+        None,
+        description="With envelope=true: per history name and column, the least and greatest value ('min', "
+        "'max') over each point's bucket of step samples (no peak lost); null where the whole bucket is",
     )
     supports: list[SupportOut] = Field(description="The supports (columns of support-uplift)")
     droppers: list[DropperOut] = Field(description="The droppers (columns of dropper-force and clamp-motion)")

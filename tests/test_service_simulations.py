@@ -162,6 +162,20 @@ def test_the_json_histories_are_decimated_to_max_points(finished: tuple[TestClie
     assert again.status_code == 304
     assert c.get(f"/v1/simulations/{job}/histories", params={"max_points": 5}).status_code == 422
     assert c.get(f"/v1/simulations/{job}/histories", params={"name": "nonsense"}).status_code == 422
+    # the points are samples and lose the peaks between them; the envelope keeps every bucket's extremes
+    assert small["envelopes"] is None
+    enveloped = c.get(f"/v1/simulations/{job}/histories", params={"max_points": 100, "envelope": "true"}).json()
+    assert enveloped["histories"] == small["histories"] and enveloped["time_s"] == small["time_s"]
+    step = small["step"]
+    for name, columns in full["histories"].items():
+        for column, values in columns.items():
+            env = enveloped["envelopes"][name][column]
+            for i in range(len(small["time_s"])):
+                bucket = [v for v in values[i * step : (i + 1) * step] if v is not None]
+                assert (env["min"][i], env["max"][i]) == ((min(bucket), max(bucket)) if bucket else (None, None))
+    force = full["histories"]["dropper-force"]
+    lost = max(max(v) - max(small["histories"]["dropper-force"][k]) for k, v in force.items())
+    assert lost > 1.0  # newtons of a dropper's peak the samples alone miss at 100 points
 
 
 def test_the_arrays_as_npz_and_the_plot(finished: tuple[TestClient, str, Quiet]) -> None:

@@ -173,6 +173,13 @@ def get_histories(
         int | None,
         Query(ge=10, le=200_000, description="Points per series (default: the request's options.max_points)"),
     ] = None,
+    envelope: Annotated[
+        bool,
+        Query(
+            description="Also give each series' least and greatest value over each point's bucket of samples "
+            "(`envelopes`): the points themselves are every step-th sample, and a peak between them is lost"
+        ),
+    ] = False,
 ) -> Any:
     job = _done(store, job_id)
     arrays = load_arrays(store.result_dir(job_id))
@@ -190,6 +197,7 @@ def get_histories(
         step=step,
         time_s=arrays["time_s"][::step].tolist(),
         histories={n: exports.history_json(arrays, n, step) for n in names},
+        envelopes={n: exports.history_envelope_json(arrays, n, step) for n in names} if envelope else None,
         supports=[{"name": f"support_{k}", "x_m": float(x)} for k, x in enumerate(arrays["support_x_m"])],
         droppers=[
             {"id": str(d), "span": int(s), "x_m": float(x)}
