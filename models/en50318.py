@@ -234,7 +234,10 @@ def evaluate(
     )
     raw = force[on]
     filtered = force_filter.apply(raw - raw.mean(), result.time_step_s) + raw.mean()
-    sel = (pos[on] >= start) & (pos[on] <= end)
+    # the section's ends inclusive, to the positions' round-off (v t put the sample at 240 m at
+    # 239.99999999999997 and left it out: 1440 samples where [240, 360] m holds 1441)
+    tol = 1e-9 * max(abs(start), abs(end), 1.0)
+    sel = (pos[on] >= start - tol) & (pos[on] <= end + tol)
     f_sec = filtered[sel]
     mean, std = float(f_sec.mean()), float(f_sec.std())
     at = (result.support_x_m >= start - 1e-6) & (result.support_x_m <= end + 1e-6)

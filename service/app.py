@@ -182,8 +182,11 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
         msg = f"{missing}: restored in part, or removed by hand); the job is now failed: submit its request again"
         if not store.mark_results_lost(job_id, msg):  # purged or queued again meanwhile: say what it is now
             job = store.get(job_id)
-            now = "gone" if job is None else job.status
-            msg = f"{missing}); the job is {now} now: see GET of the job"
+            if job is None:
+                return ErrorResponse(
+                    status_code=404, content=error_body(["path", "job_id"], f"no job {job_id!r}", "not_found")
+                )
+            msg = f"{missing}); the job is {job.status} now: see GET of the job"
         log.warning(json_line(event="results_missing", job_id=job_id, path=str(exc.filename)))
         return ErrorResponse(status_code=409, content=error_body([], msg, "results_missing"))
 
@@ -201,7 +204,9 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
         kind = ERROR_TYPES.get(exc.status_code, "http_error")
         headers = getattr(exc, "headers", None)
         if exc.status_code == 405:  # Allow: every route's methods at this path (Starlette gives the first's)
-            headers = {**(headers or {}), "Allow": ", ".join(allowed_methods(app, request.url.path))}
+            path = request.scope["path"].removeprefix(request.scope.get("root_path", "")) or "/"
+            given = {m.strip() for m in (headers or {}).get("Allow", "").split(",") if m.strip()}
+            headers = {**(headers or {}), "Allow": ", ".join(sorted(given | set(allowed_methods(app, path))))}
         return ErrorResponse(
             status_code=exc.status_code,
             content=error_body(["body"] if exc.status_code == 413 else list(getattr(exc, "loc", ())), msg, kind),

@@ -13,12 +13,18 @@ from .runner import JobRunner
 from .settings import Settings
 from .store import JobStore
 
+UNCHECKED_QUERY_PATHS = frozenset({"/health", "/ready", "/metrics"})
+"""Endpoints that take no input and are called by infrastructure (probes, scrapers), which may
+add a cache-buster such as ``?_=123``: their query is not checked."""
 
-def refuse_unknown_query(request: Request) -> None:
+
+async def refuse_unknown_query(request: Request) -> None:
     """422 for a query parameter the endpoint does not take: it would be ignored (a misspelled
-    ``max_point=10`` gave every history at the default resolution), located at it."""
+    ``max_point=10`` gave every history at the default resolution), located at it. Not on the
+    documentation pages (left out of the API's schema: Swagger's OAuth callback carries ``code``
+    and ``state``) nor on :data:`UNCHECKED_QUERY_PATHS`."""
     route = request.scope.get("route")
-    if not isinstance(route, APIRoute):
+    if not isinstance(route, APIRoute) or not route.include_in_schema or route.path in UNCHECKED_QUERY_PATHS:
         return
     known = _query_names(route.dependant)
     for name in request.query_params:

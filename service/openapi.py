@@ -13,6 +13,7 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
+from .deps import UNCHECKED_QUERY_PATHS
 from .schemas import ErrorResponse
 
 ERRORS: dict[int, str] = {
@@ -81,8 +82,8 @@ def error_codes(path: str, operation: dict[str, Any]) -> list[int]:
     codes = [500]
     if "requestBody" in operation:
         codes += [400, 413, 415, 422]  # 400: a Content-Length that is no number
-    elif operation.get("parameters"):
-        codes.append(422)  # a query or path parameter out of its range
+    elif operation.get("parameters") or path not in UNCHECKED_QUERY_PATHS:
+        codes.append(422)  # a query or path parameter out of its range, or one the endpoint does not take
     if "{job_id}" in path:
         codes.append(404)
     if path.startswith(STORE_PATHS):

@@ -70,13 +70,30 @@ def statistics_rows(result: SimulationResult) -> list[dict[str, Any]]:
     return rows
 
 
+FILTER_EDGE_PERIODS = 3.0
+"""How near the ends of a pantograph's contact record a section may come before the summary
+warns, in periods of the filter's cut-off travelled at the train's speed (12.5 m at 300 km/h and
+20 Hz). Measured on the reference run: a section at the record's end read a maximum 3.4 N off a
+mirror-padded ideal filter's (218.7 against 222.1 N); spans 5-6, 240 m from both ends, 1.4 N."""
+
+
 def summary_of(sim: Simulation, result: SimulationResult, histories: bool, executor: str) -> dict[str, Any]:
     cat = result.catenary
     rows = statistics_rows(result)
     fast = wave_speed_warning(sim.line.contact, sim.train.speed_m_s, "the train")
     warnings = [] if fast is None else [fast]
+    edge_m = FILTER_EDGE_PERIODS * sim.train.speed_m_s / result.force_filter.cutoff_hz
     for row in rows:
         where = f"pantograph {row['pantograph']}, section {row['section_m'][0]:g}-{row['section_m'][1]:g} m"
+        ran = cat.pantograph_position_m[row["pantograph"]][~np.isnan(cat.contact_force_n[row["pantograph"]])]
+        lo, hi = row["section_m"]
+        if result.force_filter.kind != "none" and ran.size and (lo - ran[0] < edge_m or ran[-1] - hi < edge_m):
+            warnings.append(
+                f"{where}: lies within {edge_m:.1f} m ({FILTER_EDGE_PERIODS:g} periods of the filter's cut-off) of "
+                "where the pantograph's contact record starts or ends, so the filter's edge reaches into it (the "
+                "ideal filter takes the record as periodic, wrapping its end into its start; a Butterworth starts "
+                "up there): give the run room before and after it (options.run_in_m, options.run_out_m)"
+            )
         if row["contact_loss_pct"] > 0:
             warnings.append(f"{where}: contact loss {row['contact_loss_pct']:.2f} % of the time in the section")
         if row["uplift_max_mm"] is None:

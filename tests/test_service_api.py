@@ -796,7 +796,7 @@ def test_a_eurocode_3_curve_with_its_cut_off_over_http(client: TestClient) -> No
         ("/v1/simulations/s123/histories?name=contact_force_n&max_point=10", "max_point"),  # misspelled
         ("/v1/simulations/s123/plots/dropper-force.png?dropper=2-1", "dropper"),  # not of one dropper here
         ("/v1/assessments?limit=5&stauts=queued", "stauts"),
-        ("/health?verbose=1", "verbose"),
+        ("/v1/presets?kind=lines", "kind"),  # the kind is a path: /v1/presets/lines
     ],
 )
 def test_a_query_parameter_the_endpoint_does_not_take_is_422(client: TestClient, url: str, name: str) -> None:
@@ -806,3 +806,9 @@ def test_a_query_parameter_the_endpoint_does_not_take_is_422(client: TestClient,
     (detail,) = r.json()["detail"]
     assert detail["loc"] == ["query", name] and "would be ignored" in detail["msg"], detail
     assert client.get("/v1/assessments?limit=5&status=queued").status_code == 200  # the ones it takes
+
+
+def test_probes_and_the_docs_pages_take_any_query(client: TestClient) -> None:
+    """Infrastructure adds cache-busters; Swagger's OAuth callback carries code and state."""
+    for url in ("/health?_=123", "/ready?_=1", "/metrics?_=1", "/docs?x=1", "/docs/oauth2-redirect?code=a&state=b"):
+        assert client.get(url).status_code in (200, 503), url
