@@ -104,10 +104,26 @@ def test_the_statistics_are_the_python_functions(finished: tuple[TestClient, str
     assert summary["histories"] == ["contact-force", "support-uplift", "dropper-force", "clamp-motion"]
     assert summary["n_steps"] == direct.catenary.time_s.size
     assert any("no support lies in the section" in w for w in summary["warnings"])
+    assert not any("the filter's edge" in w for w in summary["warnings"])  # 60 m from the records' ends
     assert set(body["links"]) >= {"histories", "arrays", "contact_force_plot", "dropper_force_csv"}
     fractions = [f for stage, f in progress.stages if stage == "catenary"]
     assert fractions[0] == 0.0 and max(fractions) > 0.5  # progress reported during the time stepping
     assert progress.stages[-1] == ("storing", 1.0)
+
+
+def test_a_section_at_the_end_of_the_contact_record_is_warned_of() -> None:
+    """The ideal filter takes the record as periodic: a section ending where the record does
+    reads the record's start wrapped into its end (3.4 N on the maximum, measured)."""
+    from models.simulation import run_simulation
+    from service.convert import simulation_from_request
+    from service.simulations import summary_of
+
+    body = {"line": {"n_spans": 4}, "train": {"speed_kmh": 250}, "options": {"sections_m": [[60, 180], [200, 240]]}}
+    sim = simulation_from_request(SimulationRequest.model_validate(body))
+    result = run_simulation(sim.line, sim.train, sim.settings, sim.sections_m, force_filter=sim.force_filter)
+    warnings = summary_of(sim, result, histories=False, executor="local")["warnings"]
+    edges = [w.split(":")[0] for w in warnings if "the filter's edge reaches into it" in w]
+    assert edges == ["pantograph 0, section 200-240 m"], warnings
 
 
 @pytest.mark.parametrize("name", ["contact-force", "support-uplift", "dropper-force", "clamp-motion"])
