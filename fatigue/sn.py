@@ -78,7 +78,7 @@ class SNCurve:
     a finite slope below the knee, so not with Miner original, whose knee is the limit).
 
     Eurocode 3 (EN 1993-1-9) detail category C, given as ranges there: ``knee_amplitude`` =
-    0.737 C / 2 at ``knee_cycles`` 5e6, ``k1`` 3, ``miner="custom"``, ``k2`` 5, ``cutoff_cycles``
+    (2/5)^(1/3) C / 2 = 0.737 C / 2 at ``knee_cycles`` 5e6, ``k1`` 3, ``miner="custom"``, ``k2`` 5, ``cutoff_cycles``
     1e8 (the curve's amplitude there is the code's Delta sigma_L / 2 = 0.405 C / 2).
     """
 
