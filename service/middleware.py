@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import re
 import time
 import traceback
@@ -389,6 +390,48 @@ class JsonRoute(APIRoute):
                     raise RequestValidationError(
                         [{"loc": ("body",), "msg": f"the JSON body {reason}", "type": "json_invalid"}]
                     ) from None
+                junk = _long_array_junk(getattr(request, "_json", None), ("body",))
+                if junk is not None:
+                    raise RequestValidationError([junk])
             return await handler(request)
 
         return strict_json
+
+
+LONG_ARRAY_ITEMS = 10_000
+"""An array longer than this must hold finite numbers only (the API's long arrays are histories
+and cycles): it is refused at its first other item, with the count, before pydantic builds an
+error object per item in the event loop (a 1M-item array of strings held every other request,
+GET /health 8 s; 4M, at the body size limit, about 50 s and GBs). Numbers out of a field's range
+are still pydantic's to tell, one error each (1M of them take it about 8 s)."""
+
+
+def _finite_number(v: Any) -> bool:
+    return not isinstance(v, bool) and (isinstance(v, int) or (isinstance(v, float) and math.isfinite(v)))
+
+
+def _long_array_junk(value: Any, loc: tuple[str | int, ...]) -> dict[str, Any] | None:
+    """The first long array (over :data:`LONG_ARRAY_ITEMS`) holding an item that is no number."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            found = _long_array_junk(item, (*loc, key))
+            if found is not None:
+                return found
+    elif isinstance(value, list):
+        if len(value) > LONG_ARRAY_ITEMS:
+            bad = [i for i, v in enumerate(value) if not _finite_number(v)]
+            if bad:
+                first = value[bad[0]]
+                what = f"{first!r}" if isinstance(first, float) else f"a {type(first).__name__}"
+                return {
+                    "loc": (*loc, bad[0]),
+                    "msg": f"an array of {len(value)} items must hold finite numbers only; {len(bad)} of its items "
+                    f"are not (the first: {what})",
+                    "type": "float_type",
+                }
+        else:
+            for i, item in enumerate(value):
+                found = _long_array_junk(item, (*loc, i))
+                if found is not None:
+                    return found
+    return None

@@ -685,15 +685,29 @@ def test_a_validators_reason_reads_without_pydantics_prefix(client: TestClient) 
     assert detail["msg"].startswith("must hold a visible character"), detail
 
 
-@pytest.mark.parametrize("n", [150, 20_000])
-def test_an_array_of_bad_values_lists_the_first_hundred_and_counts_the_rest(client: TestClient, n: int) -> None:
+def test_an_array_of_bad_values_lists_the_first_hundred_and_counts_the_rest(client: TestClient) -> None:
     """One error per element had no bound: a 6 MB array of strings answered 140 MB in 38 s."""
-    r = client.post("/v1/fatigue", json={"force_n": ["a"] * n})
+    r = client.post("/v1/fatigue", json={"force_n": ["a"] * 150, "moment_nm": [-1e300] * 9_000})
     assert r.status_code == 422
     detail = r.json()["detail"]
     assert [d["loc"] for d in detail[:100]] == [["body", "force_n", i] for i in range(100)]
     assert detail[100]["loc"] == ["body"] and detail[100]["type"] == "too_many_errors" and len(detail) == 101
-    assert f"{n} errors in all" in detail[100]["msg"] or f"{n} in all" in detail[100]["msg"]
+    assert "9150 in all" in detail[100]["msg"], detail[100]
+
+
+@pytest.mark.parametrize("junk", ["a", None, True])
+def test_a_long_array_of_what_is_no_number_is_one_error_with_its_count(client: TestClient, junk: object) -> None:
+    """Refused before pydantic makes an error object per item in the event loop (1M strings held
+    every other request 8 s); the array's numbers and its length are what the message counts."""
+    history = [80.0] * 20_000
+    history[5] = history[7] = junk  # type: ignore[call-overload]
+    r = client.post("/v1/fatigue", json={"force_n": history})
+    assert r.status_code == 422
+    (detail,) = r.json()["detail"]
+    assert detail["loc"] == ["body", "force_n", 5] and "2 of its items are not" in detail["msg"], detail
+    raw = b'{"force_n": [' + b"80.0, " * 20_000 + b'NaN]}'  # Python's JSON reads NaN: not finite
+    r = client.post("/v1/fatigue", content=raw, headers={"content-type": "application/json"})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "force_n", 20_000], r.text
 
 
 def test_union_errors_on_the_line_and_pantograph() -> None:
