@@ -172,7 +172,10 @@ class RequestContext:
             nonlocal status
             if message["type"] == "http.response.start":
                 status = int(message["status"])
-                MutableHeaders(scope=message)[REQUEST_ID_HEADER] = request_id
+                headers = MutableHeaders(scope=message)
+                headers[REQUEST_ID_HEADER] = request_id
+                headers.setdefault("X-Content-Type-Options", "nosniff")  # a JSON or CSV is never sniffed as HTML
+                headers.add_vary_header("X-API-Key")  # what a key may read differs: no shared cache mixes them
             await send(message)
 
         limit = self.max_body_bytes

@@ -11,6 +11,9 @@ and never logged (only their names are stored).
 
 from __future__ import annotations
 
+import base64
+import binascii
+import hashlib
 import hmac
 import re
 from dataclasses import dataclass
@@ -38,19 +41,41 @@ KEY_NAME = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 
 
 def named_keys(entries: list[str], prefix: str = "key") -> list[tuple[str, str]]:
-    """(name, secret) of each ``name=secret`` or bare ``secret`` entry. An entry is
+    """(name, secret) of each ``name=secret`` or bare ``secret`` entry (named ``key-`` and the
+    first 8 hex digits of its SHA-256). An entry is
     ``name=secret`` when the part before its first ``=`` is a plain name and the part after it
     is more than ``=`` padding; otherwise it is a bare secret (a base64 key ends in ``=``
     padding: ``Zm9vYmFy==`` is one secret, not the name ``Zm9vYmFy`` with the secret ``=``)."""
     out = []
-    for i, entry in enumerate(entries, start=1):
+    for entry in entries:
         text = entry.strip()
         name, sep, secret = text.partition("=")
         if sep and KEY_NAME.fullmatch(name.strip()) and secret.strip().strip("="):
             out.append((name.strip(), secret.strip()))
-        else:
-            out.append((f"{prefix}-{i}", text))
+        else:  # named by its digest, not its place: removing another key leaves it (and its jobs) its own
+            out.append((f"{prefix}-{hashlib.sha256(text.encode()).hexdigest()[:8]}", text))
     return out
+
+
+def empty_secret_names(entries: list[str]) -> list[str]:
+    """The names of ``name=`` entries whose secret is empty (``alice=`` would be the bare secret
+    'alice=', a key anyone can guess)."""
+    out = []
+    for entry in entries:
+        text = entry.strip()
+        name, sep, secret = text.partition("=")
+        if sep and KEY_NAME.fullmatch(name.strip()) and not secret.strip().strip("=") and not _is_base64(text):
+            out.append(name.strip())
+    return out
+
+
+def _is_base64(text: str) -> bool:
+    """A padded base64 string ('YWJjZGU=' is a secret, 'alice=' is a name without one)."""
+    try:
+        base64.b64decode(text, validate=True)
+    except (binascii.Error, ValueError):
+        return False
+    return len(text) % 4 == 0
 
 
 def identify(settings: Settings, key: str | None) -> Caller:

@@ -104,21 +104,29 @@ class Settings(BaseSettings):
                     return json.loads(text)
                 except json.JSONDecodeError as exc:  # without the text: it holds the secrets
                     raise ValueError(f"not a JSON list of keys (position {exc.pos}: {exc.msg})") from None
-            return [k.strip() for k in text.split(",") if k.strip()]
+            keys = [k.strip() for k in text.split(",") if k.strip()]
+            if text and not keys:  # e.g. "${A},${B}" with both unset: it must not leave the service open
+                raise ValueError("is set but holds no key (only commas or spaces); unset it for no keys")
+            return keys
         return value
 
     @model_validator(mode="after")
     def _distinct_key_names(self) -> Settings:
         """Key names own jobs: two keys of one name would share them (and one would be the admin's)."""
-        from .security import named_keys
+        from .security import empty_secret_names, named_keys
 
         names = [n for n, _ in named_keys(self.api_keys, "key")] + [n for n, _ in named_keys(self.admin_keys, "admin")]
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             raise ValueError(f"API key names must be distinct (they own jobs): {', '.join(map(repr, twice))} twice")
+        empty = empty_secret_names(self.api_keys) + empty_secret_names(self.admin_keys)
+        if empty:
+            raise ValueError(f"API keys without a secret: {', '.join(map(repr, empty))} (give name=secret)")
         secrets = [s for _, s in named_keys(self.api_keys, "key") + named_keys(self.admin_keys, "admin")]
         if any(not s for s in secrets):
             raise ValueError("an API key is empty")
+        if len(set(secrets)) < len(secrets):  # the first would always match: the other's rights lost
+            raise ValueError("two API keys have the same secret")
         return self
 
 

@@ -705,7 +705,7 @@ def test_a_long_array_of_what_is_no_number_is_one_error_with_its_count(client: T
     assert r.status_code == 422
     (detail,) = r.json()["detail"]
     assert detail["loc"] == ["body", "force_n", 5] and "2 of its items are not" in detail["msg"], detail
-    raw = b'{"force_n": [' + b"80.0, " * 20_000 + b'NaN]}'  # Python's JSON reads NaN: not finite
+    raw = b'{"force_n": [' + b"80.0, " * 20_000 + b"NaN]}"  # Python's JSON reads NaN: not finite
     r = client.post("/v1/fatigue", content=raw, headers={"content-type": "application/json"})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "force_n", 20_000], r.text
 

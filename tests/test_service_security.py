@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -118,7 +119,11 @@ def test_reads_can_be_closed(tmp_path: Path) -> None:
 def test_key_entries_are_named() -> None:
     from service.security import named_keys
 
-    assert named_keys(["alice=s1", "s2", " bob = s3 "]) == [("alice", "s1"), ("key-2", "s2"), ("bob", "s3")]
+    digest = hashlib.sha256(b"s2").hexdigest()[:8]
+    assert named_keys(["alice=s1", "s2", " bob = s3 "]) == [("alice", "s1"), (f"key-{digest}", "s2"), ("bob", "s3")]
+    # a bare secret is named by its digest, not its place: revoking the key before it leaves it
+    # its name (and its jobs; by place, the next key took over the first one's jobs)
+    assert named_keys(["s1", "s2"])[1] == named_keys(["s2"])[0]
 
 
 def test_a_base64_key_with_padding_is_one_secret_not_a_name_and_a_secret(tmp_path: Path) -> None:
@@ -127,7 +132,9 @@ def test_a_base64_key_with_padding_is_one_secret_not_a_name_and_a_secret(tmp_pat
     from service.security import named_keys
 
     key = "Zm9vYmFyYmF6cXV4MTIzNA=="
-    assert named_keys([key, "alice=s3cret-A"]) == [("key-1", key), ("alice", "s3cret-A")]
+    digest = hashlib.sha256(key.encode()).hexdigest()[:8]
+    assert named_keys([key, "alice=s3cret-A"]) == [(f"key-{digest}", key), ("alice", "s3cret-A")]
+    Settings(data_dir=tmp_path, api_keys=["YWJjZGU="])  # one '=' of padding: a secret, not the name 'YWJjZGU'
     app = create_app(Settings(data_dir=tmp_path, api_keys=[key]), start_runner=False)
     with TestClient(app) as c:
         body = {"force_n": [0.0, 100.0, 0.0]}
@@ -138,7 +145,11 @@ def test_a_base64_key_with_padding_is_one_secret_not_a_name_and_a_secret(tmp_pat
 @pytest.mark.parametrize(
     ("keys", "admins", "said"),
     [
-        (["key-2=aaa", "bbb"], [], "'key-2' twice"),  # the second bare key is key-2 too: they would share jobs
+        (["key-3e744b9d=aaa", "bbb"], [], "'key-3e744b9d' twice"),  # a name that is a bare key's too
+        (["alice=", "bob=bbb"], [], "without a secret: 'alice'"),  # 'alice=' was a key anyone could guess
+        (["alice=aaa", "bob=aaa"], [], "the same secret"),  # the first always matched
+        (["alice=aaa"], ["ops=aaa"], "the same secret"),  # ... and the admin's rights were lost
+        (",, ,", [], "holds no key"),  # "${A},${B}" unset: the service was left open
         (["ops=aaa"], ["ops=bbb"], "'ops' twice"),
         ('{"alice": "s3cr3t-A"}', [], "not an object"),
         ('["alice=s3cr3t-A", "bob=s3cr3t-B"', [], "not a JSON list of keys"),
@@ -160,3 +171,9 @@ def test_no_key_is_401_before_the_body_is_read(client: TestClient) -> None:
             assert r.status_code == 401, (path, body, r.text)
     r = client.post("/v1/fatigue", content="{bad", headers={"content-type": "application/json", "X-API-Key": "nope"})
     assert r.status_code == 403
+
+
+def test_answers_are_never_sniffed_and_vary_by_key(client: TestClient) -> None:
+    for r in (client.get("/health"), client.get("/v1/presets"), client.post("/v1/fatigue", json={})):
+        assert r.headers["x-content-type-options"] == "nosniff", r.headers
+        assert "X-API-Key" in r.headers["vary"], r.headers
