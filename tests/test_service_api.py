@@ -159,6 +159,17 @@ def test_full_queue_answers_429_with_retry_after(client: TestClient) -> None:
     assert r.status_code == 429 and int(r.headers["retry-after"]) > 0
     # an identical request to a queued job is still answered with that job
     assert client.post("/v1/assessments", json=body(traffic={"trains_per_day": 10})).status_code == 202
+    # a new one is refused before its statics are solved (a study's cost 1.4 s before its 429)
+    import service.routers.assessments as routes
+
+    def no_statics(*_: object) -> None:
+        raise AssertionError("statics solved")
+
+    routes_statics, routes.check_statics = routes.check_statics, no_statics  # type: ignore[assignment]
+    try:
+        assert client.post("/v1/assessments", json=body(traffic={"trains_per_day": 98})).status_code == 429
+    finally:
+        routes.check_statics = routes_statics  # type: ignore[assignment]
 
 
 BAD_ASSESSMENTS = [

@@ -167,6 +167,7 @@ def create_assessment(
     known = jobs.known(store, response, req, KIND, router.prefix)
     if known is not None:  # the same request again: its job, without the statics solved again
         return status_of(known)
+    jobs.refuse_when_full(store, settings)
     assessment = assessment_from_request(req)
     check_limits(assessment, settings, one_train=req.train is not None, spec=req.line)
     check_statics(assessment.line, assessment.settings.element_length_m, req.line)  # statics: physically possible?

@@ -56,6 +56,17 @@ def canonical(req: BaseModel, kind: str) -> tuple[str, str]:
     return text, hashlib.sha256(f"{kind}:{text}".encode()).hexdigest()
 
 
+def refuse_when_full(store: JobStore, settings: Settings) -> None:
+    """429 before a new request is validated when the queue is full already (a study's statics
+    cost 1.4 s before the 429 that :func:`submit` gives); :func:`submit` checks again atomically."""
+    if store.count("queued") >= settings.max_queue:
+        raise HTTPException(
+            429,
+            detail=f"the queue is full ({settings.max_queue} jobs, DROPPERLIFE_MAX_QUEUE); retry later",
+            headers={"Retry-After": "30"},
+        )
+
+
 def submit(
     store: JobStore,
     runner: JobRunner,

@@ -103,6 +103,7 @@ def create_simulation(
     known = jobs.known(store, response, req, KIND, router.prefix)
     if known is not None:  # the same request again: its job, without the statics solved again
         return status_of(known)
+    jobs.refuse_when_full(store, settings)
     sim = simulation_from_request(req)
     check_limits(sim, settings, req.line)
     check_statics(sim.line, sim.settings.element_length_m, req.line)  # statics: physically possible?

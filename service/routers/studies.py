@@ -58,6 +58,7 @@ def create_study(
     known = jobs.known(store, response, req, KIND, router.prefix)
     if known is not None:  # the same request again: its job, without its lines' statics solved again
         return _status(known)
+    jobs.refuse_when_full(store, settings)
     cases = []
     runs = 0
     for name, speed, case in case_requests(req):  # first what costs nothing: each case built, the limits
