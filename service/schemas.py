@@ -1287,6 +1287,16 @@ class StudyResult(BaseModel):
     life_years_p90: list[list[float | None]] = Field(description="P90 of the single passages' lives [years]")
     damage_per_year: list[list[float]] = Field(description="Expected Miner damage per year")
     damage_per_year_se: list[list[float]] = Field(description="Its standard error (docs/lives.md)")
+    damage_per_year_dof: list[list[float | None]] = Field(
+        default_factory=list, description="The standard error's degrees of freedom (the interval's t)"
+    )
+    life_years_ci95: list[list[tuple[float | None, float | None]]] = Field(
+        default_factory=list,
+        description="95 % interval of each case's expected life [years], as an assessment's (null above: unbounded)",
+    )
+    prob_top5: list[list[float]] = Field(
+        default_factory=list, description="Each case's bootstrap share of being among its five most critical"
+    )
     curve: dict[str, Any] | None = Field(None, description="The S-N curve: name, illustrative, amplitude_unit")
     warnings: list[str] = Field(default_factory=list, description="What to keep in mind reading these figures")
     executor: str | None = Field(None, description="Where the passages ran: 'local' (process pool) or 'dask'")

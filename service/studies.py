@@ -348,6 +348,12 @@ def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
         "life_years_p90": table(np.array([r.lives.life_years_p90 for r in outcome.results])),
         "damage_per_year": [[float(v) for v in r.lives.damage_per_year] for r in outcome.results],
         "damage_per_year_se": [[float(v) for v in r.lives.damage_per_year_se] for r in outcome.results],
+        "damage_per_year_dof": table(np.array([r.lives.damage_per_year_dof for r in outcome.results])),
+        "life_years_ci95": [
+            [[None if not math.isfinite(v) else float(v) for v in pair] for pair in r.lives.life_years_ci95]
+            for r in outcome.results
+        ],
+        "prob_top5": [[float(v) for v in r.lives.prob_top] for r in outcome.results],
         "variant_positions_m": outcome.variant_positions_m,
         "curve": {"name": curve.name, "illustrative": curve.illustrative, "amplitude_unit": curve.amplitude_unit},
         "include_edges_in_critical": first.include_edges_in_critical,

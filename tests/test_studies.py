@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from pathlib import Path
@@ -178,6 +179,10 @@ def test_bad_studies_answer_422(tmp_path: Path) -> None:
             ({**STUDY, "speeds_kmh": [230, 230]}, ["speeds_kmh"]),  # the same case twice (was accepted)
             ({**STUDY, "variants": [{"name": "low", "line": {"system_height_m": 0.5}}]}, ["variants", 0]),
             ({k: v for k, v in STUDY.items() if k != "traffic"}, ["traffic"]),
+            (  # the same droppers under other run-in / run-out spans (the base's edge flags were reported)
+                {**STUDY, "variants": [{"name": "long", "line": {"n_spans": 5}}]},
+                ["variants", 0, "line"],
+            ),
             (  # a variant's preset would be ignored (was accepted)
                 {**STUDY, "variants": [{"name": "p", "line": {"preset": "en50318-2002"}}]},
                 ["variants", 0, "line", "preset"],
@@ -240,3 +245,9 @@ def test_a_study_over_http_on_the_local_pool_and_on_dask(tmp_path: Path) -> None
     assert any(w.startswith("the line has 3 spans") for w in warnings)
     assert any("droppers go slack" in w and "case(s)" in w for w in warnings)
     assert results["local"]["variant_positions_m"] == {"base": results["local"]["positions_m"]}
+    # each case's interval, its degrees of freedom and prob_top5, as an assessment's (were missing)
+    local = results["local"]
+    for key in ("life_years_ci95", "damage_per_year_dof", "prob_top5"):
+        assert len(local[key]) == len(cases) and len(local[key][0]) == len(local["dropper_ids"]), key
+    low, high = local["life_years_ci95"][1][0]
+    assert low is None or low <= local["life_years"][1][0] <= (high if high is not None else math.inf)

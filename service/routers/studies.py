@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Request, Response
 
-from models.assessment import line_dropper_ids, selected_droppers
+from models.assessment import edge_spans, line_dropper_ids, selected_droppers
 
 from ..convert import LimitError, SpecError, assessment_from_request, check_statics
 from ..deps import RunnerDep, SettingsDep, StoreDep
@@ -78,6 +78,7 @@ def create_study(
         )
     built: set[str] = set()
     base_ids: tuple[str, ...] | None = None
+    base_edges = (0, 0)
     for name, speed, case, a in cases:  # then each line's statics, once (the speeds of a line share them)
         if name in built:
             continue
@@ -89,8 +90,16 @@ def create_study(
             raise study_error(req, name, speed, exc) from exc
         all_ids = line_dropper_ids(a.line)
         ids = tuple(all_ids[i] for i in selected_droppers(a))
+        edges = edge_spans(a)
         if base_ids is None:
-            base_ids = ids
+            base_ids, base_edges = ids, edges
+        elif edges != base_edges and ids == base_ids:
+            raise SpecError(
+                (*prefix, "line"),
+                f"on variant {name!r}: it changes the run-in and run-out spans ({edges[0]} and {edges[1]} against the "
+                f"base line's {base_edges[0]} and {base_edges[1]}), so the same droppers would be ranked by other "
+                "rules; keep the number of spans, or give options.run_in_spans / run_out_spans",
+            )
         elif ids != base_ids:
             replaced = (
                 " (its uniform layout fields replaced the line's spans with the preset's layout: give the "
