@@ -206,7 +206,10 @@ def create_app(settings: Settings | None = None, *, start_runner: bool = True) -
         if exc.status_code == 405:  # Allow: every route's methods at this path (Starlette gives the first's)
             path = request.scope["path"].removeprefix(request.scope.get("root_path", "")) or "/"
             given = {m.strip() for m in (headers or {}).get("Allow", "").split(",") if m.strip()}
-            headers = {**(headers or {}), "Allow": ", ".join(sorted(given | set(allowed_methods(app, path))))}
+            methods = given | set(allowed_methods(app, path))
+            if "GET" in methods:  # every GET answers HEAD too
+                methods.add("HEAD")
+            headers = {**(headers or {}), "Allow": ", ".join(sorted(methods))}
         return ErrorResponse(
             status_code=exc.status_code,
             content=error_body(["body"] if exc.status_code == 413 else list(getattr(exc, "loc", ())), msg, kind),

@@ -737,7 +737,9 @@ class OptionsSpec(Strict):
 class InServiceSpec(Strict):
     years: float = Field(0.0, ge=0, le=200, description="Years the droppers have served under this traffic")
     consumed_damage: dict[str, Annotated[float, Field(ge=0)]] | None = Field(
-        None, description="Miner damage already consumed by some droppers (id -> damage), e.g. from records"
+        None,
+        max_length=5000,
+        description="Miner damage already consumed by some droppers (id -> damage), e.g. from records",
     )
     reference_year: float | None = Field(
         None, ge=1800, le=2300, description="The calendar year now, to date when each dropper is due"

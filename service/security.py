@@ -64,18 +64,42 @@ def empty_secret_names(entries: list[str]) -> list[str]:
     for entry in entries:
         text = entry.strip()
         name, sep, secret = text.partition("=")
-        if sep and KEY_NAME.fullmatch(name.strip()) and not secret.strip().strip("=") and not _is_base64(text):
+        if sep and KEY_NAME.fullmatch(name.strip()) and not secret.strip().strip("=") and not _is_base64_key(text):
             out.append(name.strip())
     return out
 
 
-def _is_base64(text: str) -> bool:
-    """A padded base64 string ('YWJjZGU=' is a secret, 'alice=' is a name without one)."""
+DIGEST_NAME = re.compile(r"(key|admin)-[0-9a-f]{8}")
+"""The form of a bare secret's name: refused as a given name (it could take another key's jobs)."""
+
+
+def digest_like_names(entries: list[str]) -> list[str]:
+    """The names given (``name=secret``) in the form of a bare secret's."""
+    out = []
+    for entry in entries:
+        name, sep, secret = entry.strip().partition("=")
+        if (
+            sep
+            and KEY_NAME.fullmatch(name.strip())
+            and secret.strip().strip("=")
+            and DIGEST_NAME.fullmatch(name.strip())
+        ):
+            out.append(name.strip())
+    return out
+
+
+MIN_BASE64_KEY_CHARS = 16
+"""A padded base64 entry this long reads as a bare secret, a shorter one as a name without a
+secret: 'ops=' is valid base64 too, and was a key anyone could guess."""
+
+
+def _is_base64_key(text: str) -> bool:
+    """A padded base64 key ('YWJjZGVmZ2hpams=' is a secret; 'alice=' and 'ops=' are names)."""
     try:
         base64.b64decode(text, validate=True)
     except (binascii.Error, ValueError):
         return False
-    return len(text) % 4 == 0
+    return len(text) % 4 == 0 and len(text) >= MIN_BASE64_KEY_CHARS
 
 
 def identify(settings: Settings, key: str | None) -> Caller:

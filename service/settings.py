@@ -66,7 +66,7 @@ class Settings(BaseSettings):
     api_keys: Annotated[list[str], NoDecode] = Field(
         default_factory=list,
         description="When set, every POST and DELETE needs one: name=secret entries (or bare secrets, named "
-        "key-1, ...), "
+        "key- and the first 8 hex digits of their SHA-256), "
         "comma-separated or a JSON list; a job can be cancelled or purged only with the key that submitted it",
     )
     admin_keys: Annotated[list[str], NoDecode] = Field(
@@ -95,6 +95,8 @@ class Settings(BaseSettings):
     def _split_keys(cls, value: Any) -> Any:
         if isinstance(value, str):
             text = value.strip()
+            if value and text in ("", "[]"):  # e.g. "${A}" or "[${A}]" unset: it must not leave the service open
+                raise ValueError("is set but holds no key; unset it (or set it empty) for no keys")
             if text.startswith("{"):
                 raise ValueError("give name=secret entries, comma-separated, or a JSON list of them, not an object")
             if text.startswith("["):
@@ -113,12 +115,18 @@ class Settings(BaseSettings):
     @model_validator(mode="after")
     def _distinct_key_names(self) -> Settings:
         """Key names own jobs: two keys of one name would share them (and one would be the admin's)."""
-        from .security import empty_secret_names, named_keys
+        from .security import digest_like_names, empty_secret_names, named_keys
 
         names = [n for n, _ in named_keys(self.api_keys, "key")] + [n for n, _ in named_keys(self.admin_keys, "admin")]
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             raise ValueError(f"API key names must be distinct (they own jobs): {', '.join(map(repr, twice))} twice")
+        taken = digest_like_names(self.api_keys) + digest_like_names(self.admin_keys)
+        if taken:
+            raise ValueError(
+                f"API key names of the form of a bare secret's (key- or admin- and 8 hex digits): "
+                f"{', '.join(map(repr, taken))}; give another name"
+            )
         empty = empty_secret_names(self.api_keys) + empty_secret_names(self.admin_keys)
         if empty:
             raise ValueError(f"API keys without a secret: {', '.join(map(repr, empty))} (give name=secret)")

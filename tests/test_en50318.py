@@ -26,6 +26,46 @@ CONVERGED = SimulationSettings(time_step_s=0.75e-3, element_length_m=0.5)
 """The settings the benchmark uses; halving either changes every statistic by < 2 %."""
 
 
+def test_a_sections_end_samples_count_whatever_the_positions_round_off() -> None:
+    """At 300 km/h and 1 ms, v t put the sample at 240 m at 239.99999999999997 and the section
+    [240, 360] m left it out: 1440 samples of the 1441 it holds. A force standing out only there
+    (no filter) must show in the section's maximum, and both ends must count."""
+
+    from models.dynamics import CatenaryResult
+    from models.en50318 import ContactForceFilter
+
+    dt, v = 1e-3, 300 / 3.6
+    t = np.arange(7201) * dt
+    pos = v * t
+    first = int(np.argmin(np.abs(pos - 240.0)))
+    assert pos[first] < 240.0  # the round-off the section has to take
+    force = np.full(t.size, 100.0)
+    force[first] = 300.0
+    empty = np.zeros((0, t.size))
+    res = CatenaryResult(
+        time_s=t,
+        pantograph_position_m=pos[None],
+        contact_force_n=force[None],
+        dropper_x_m=np.zeros(0),
+        dropper_span=np.zeros(0, np.int64),
+        dropper_length_m=np.zeros(0),
+        dropper_static_force_n=np.zeros(0),
+        mw_height_m=empty,
+        mw_velocity_m_s=empty,
+        cw_height_m=empty,
+        cw_velocity_m_s=empty,
+        dropper_force_n=empty,
+        support_x_m=np.arange(11) * 60.0,
+        support_uplift_m=np.zeros((11, t.size)),
+        speed_m_s=v,
+        time_step_s=dt,
+        static_presag_error_m=0.0,
+    )
+    stats = evaluate(res, (240.0, 360.0), force_filter=ContactForceFilter("none"))
+    assert stats.max_n == 300.0
+    assert stats.mean_n == pytest.approx(100.0 + 200.0 / 1441, rel=1e-12)  # 1441 samples, both ends
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("speed_kmh", [250, 300])
 @pytest.mark.parametrize("settings", [SimulationSettings(), CONVERGED], ids=["default", "converged"])

@@ -250,7 +250,7 @@ def test_head_answers_every_get_with_its_headers_and_no_body(client: TestClient)
     # Allow lists every method at the path (a job's GET, HEAD and DELETE; Starlette named one route's)
     r = client.put(f"/v1/assessments/{job}")
     assert r.status_code == 405 and r.headers["allow"] == "DELETE, GET, HEAD", r.headers
-    assert client.post("/docs").headers["allow"] == "GET"  # a page outside the API's schema: Starlette's
+    assert client.post("/docs").headers["allow"] == "GET, HEAD"  # a page outside the API's schema: Starlette's
 
 
 def test_a_content_length_that_is_no_number_is_400(client: TestClient) -> None:

@@ -705,6 +705,12 @@ def test_a_long_array_of_what_is_no_number_is_one_error_with_its_count(client: T
     assert r.status_code == 422
     (detail,) = r.json()["detail"]
     assert detail["loc"] == ["body", "force_n", 5] and "2 of its items are not" in detail["msg"], detail
+    # an object of that many entries likewise (in_service.consumed_damage was one error per entry)
+    damage: dict[str, object] = {f"{k}-1": 0.1 for k in range(20_000)}
+    damage["7-1"] = "x"
+    body = {"train": TRAIN, "traffic": {"trains_per_day": 1}, "in_service": {"consumed_damage": damage}}
+    r = client.post("/v1/assessments", json=body)
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "in_service", "consumed_damage", "7-1"]
     raw = b'{"force_n": [' + b"80.0, " * 20_000 + b"NaN]}"  # Python's JSON reads NaN: not finite
     r = client.post("/v1/fatigue", content=raw, headers={"content-type": "application/json"})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "force_n", 20_000], r.text

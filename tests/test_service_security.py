@@ -134,7 +134,7 @@ def test_a_base64_key_with_padding_is_one_secret_not_a_name_and_a_secret(tmp_pat
     key = "Zm9vYmFyYmF6cXV4MTIzNA=="
     digest = hashlib.sha256(key.encode()).hexdigest()[:8]
     assert named_keys([key, "alice=s3cret-A"]) == [(f"key-{digest}", key), ("alice", "s3cret-A")]
-    Settings(data_dir=tmp_path, api_keys=["YWJjZGU="])  # one '=' of padding: a secret, not the name 'YWJjZGU'
+    Settings(data_dir=tmp_path, api_keys=["YWJjZGVmZ2hpams="])  # one '=' of padding: a secret, not a name
     app = create_app(Settings(data_dir=tmp_path, api_keys=[key]), start_runner=False)
     with TestClient(app) as c:
         body = {"force_n": [0.0, 100.0, 0.0]}
@@ -146,7 +146,11 @@ def test_a_base64_key_with_padding_is_one_secret_not_a_name_and_a_secret(tmp_pat
     ("keys", "admins", "said"),
     [
         (["key-3e744b9d=aaa", "bbb"], [], "'key-3e744b9d' twice"),  # a name that is a bare key's too
+        (["key-1=aaa"], ["admin-0123abcd=bbb"], "'admin-0123abcd'"),  # key-1 is free: the old bare keys' names
         (["alice=", "bob=bbb"], [], "without a secret: 'alice'"),  # 'alice=' was a key anyone could guess
+        (["ops=", "bob=bbb"], [], "without a secret: 'ops'"),  # 'ops=' reads as base64 too
+        (" ", [], "holds no key"),
+        ("[]", [], "holds no key"),
         (["alice=aaa", "bob=aaa"], [], "the same secret"),  # the first always matched
         (["alice=aaa"], ["ops=aaa"], "the same secret"),  # ... and the admin's rights were lost
         (",, ,", [], "holds no key"),  # "${A},${B}" unset: the service was left open
