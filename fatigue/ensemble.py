@@ -48,6 +48,7 @@ __all__ = [
     "ensemble_lives",
     "mean_and_se",
     "mean_se_dof",
+    "paired_change",
     "remaining_life",
     "single_passage_lives",
     "top_share",
@@ -130,7 +131,9 @@ def mean_and_se(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray,
     return mu, se
 
 
-def mean_se_dof(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray, FloatArray, FloatArray]:
+def mean_se_dof(
+    y: FloatArray, controls: FloatArray | None, *, nonnegative: bool = True
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Mean of members ``y`` (members, droppers), its standard error and the error's degrees of
     freedom, with control variates.
 
@@ -146,7 +149,8 @@ def mean_se_dof(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray,
     controls, with fewer than p + 3 members, controls of rank below p (a bootstrap resample
     repeating members), and for each dropper whose regression estimate is <= 0 although its
     plain mean is not (a damage cannot be negative: few members did damage and the controls'
-    draws are lopsided, so the straight line is a poor model there).
+    draws are lopsided, so the straight line is a poor model there); ``nonnegative=False`` (a
+    change of damage, which may be negative) keeps the regression there.
     """
     k = y.shape[0]
     p = 0 if controls is None else controls.shape[1]
@@ -154,12 +158,12 @@ def mean_se_dof(y: FloatArray, controls: FloatArray | None) -> tuple[FloatArray,
     # under- nor overflow whatever the damages' scale (every statistic here is linear in y's scale)
     scale = _unit(np.abs(y).max(axis=0))
     y = y / scale
-    mu, se, nu = _mean_se_dof_scaled(y, controls, k, p)
+    mu, se, nu = _mean_se_dof_scaled(y, controls, k, p, nonnegative)
     return mu * scale, se * scale, nu
 
 
 def _mean_se_dof_scaled(
-    y: FloatArray, controls: FloatArray | None, k: int, p: int
+    y: FloatArray, controls: FloatArray | None, k: int, p: int, nonnegative: bool = True
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """:func:`mean_se_dof` of members of order 1."""
     plain = y.mean(axis=0), y.std(axis=0, ddof=1) / math.sqrt(k), np.full(y.shape[1:], float(k - 1))
@@ -174,12 +178,44 @@ def _mean_se_dof_scaled(
     resid = y - x @ beta
     s2 = np.sum(resid**2, axis=0) / (k - 1 - p)
     mu, se = beta[0], np.sqrt(s2 * xtx_inv[0, 0])
-    off = (mu <= 0.0) & (plain[0] > 0.0)
+    off = (mu <= 0.0) & (plain[0] > 0.0) & nonnegative
     return (
         np.where(off, plain[0], mu),
         np.where(off, plain[1], se),
         np.where(off, plain[2], float(k - 1 - p)),
     )
+
+
+def paired_change(
+    damage: ArrayLike,
+    reference: ArrayLike,
+    passages_per_year: ArrayLike,
+    *,
+    controls: Sequence[ArrayLike] | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Change of the expected damage per year from ``reference`` to ``damage`` (each (types,
+    members, droppers) per passage, member k of both drawn from the same random numbers: common
+    random numbers), its standard error and degrees of freedom, from the members' differences:
+    per type :func:`mean_se_dof` of D_tk - D0_tk (``controls`` as in :func:`ensemble_lives`,
+    the change allowed to be negative), summed as Y is (SE = sqrt(sum_t n_t^2 SE_t^2), the
+    degrees of freedom by Welch-Satterthwaite). Where the members' differences scatter less than
+    each case's own damage, this error is smaller than the two cases' errors combined."""
+    d = np.asarray(damage, dtype=float) - np.asarray(reference, dtype=float)
+    if d.ndim != 3:
+        raise ValueError(f"damage, reference: must have shape (types, members, droppers), got {d.shape}")
+    n = np.asarray(passages_per_year, dtype=float)
+    if n.shape != (d.shape[0],):
+        raise ValueError(f"passages_per_year: must be {d.shape[0]} numbers, got {n.shape}")
+    change = np.zeros(d.shape[2])
+    weighted, dofs = [], []
+    for t in range(d.shape[0]):
+        c = None if controls is None else np.asarray(controls[t], dtype=float).reshape(d.shape[1], -1)
+        mu, se, nu = mean_se_dof(d[t], c if c is not None and c.size else None, nonnegative=False)
+        change = change + n[t] * mu
+        weighted.append(n[t] * se)
+        dofs.append(nu)
+    w = np.array(weighted)
+    return change, np.sqrt(np.sum(w**2, axis=0)), combined_degrees_of_freedom(w, np.array(dofs))
 
 
 def ensemble_lives(

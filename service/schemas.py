@@ -1299,6 +1299,21 @@ class StudyResult(BaseModel):
     prob_top5: list[list[float]] = Field(
         default_factory=list, description="Each case's bootstrap share of being among its five most critical"
     )
+    change_from: list[dict[str, Any] | None] = Field(
+        default_factory=list,
+        description="The case each case's change is taken from ({variant, speed_kmh}): a variant's, the base line "
+        "at the same speed; the base line's, its first speed (null for that one)",
+    )
+    damage_per_year_change: list[list[float] | None] = Field(
+        default_factory=list,
+        description="Each dropper's change of expected damage per year from change_from's case (null: the reference "
+        "itself). The cases share their members' random draws, so the change is known to its own, smaller error:",
+    )
+    damage_per_year_change_se: list[list[float] | None] = Field(
+        default_factory=list,
+        description="the standard error of the members' differences (docs/lives.md), at most the two cases' own "
+        "errors combined where the members move together",
+    )
     curve: dict[str, Any] | None = Field(None, description="The S-N curve: name, illustrative, amplitude_unit")
     warnings: list[str] = Field(default_factory=list, description="What to keep in mind reading these figures")
     executor: str | None = Field(None, description="Where the passages ran: 'local' (process pool) or 'dask'")

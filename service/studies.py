@@ -22,6 +22,7 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from fatigue.ensemble import paired_change
 from models._process import stop_pool, wait_result
 from models.assessment import AssessmentResult, member_pool, run_member, summarise
 from models.line import SteadyArm
@@ -354,11 +355,46 @@ def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
             for r in outcome.results
         ],
         "prob_top5": [[float(v) for v in r.lives.prob_top] for r in outcome.results],
+        **paired_changes(outcome),
         "variant_positions_m": outcome.variant_positions_m,
         "curve": {"name": curve.name, "illustrative": curve.illustrative, "amplitude_unit": curve.amplitude_unit},
         "include_edges_in_critical": first.include_edges_in_critical,
         "warnings": warnings,
     }
+
+
+def change_reference(cases: list[dict[str, Any]], i: int) -> int | None:
+    """The case case ``i``'s change is taken from: a variant's, the base line at the same speed;
+    the base line's, its first speed (None for that one)."""
+    variant, speed = cases[i]["variant"], cases[i]["speed_kmh"]
+    base = [j for j, c in enumerate(cases) if c["variant"] == "base"]
+    ref = next(j for j in base if cases[j]["speed_kmh"] == speed) if variant != "base" else base[0]
+    return None if ref == i else ref
+
+
+def paired_changes(outcome: StudyOutcome) -> dict[str, Any]:
+    """Each case's change of every dropper's expected damage per year from its reference case
+    (:func:`change_reference`), with the standard error of the members' differences: the cases
+    share their members' random draws, so a change is known better than the two cases' own
+    errors say (:func:`fatigue.ensemble.paired_change`)."""
+    changes: list[list[float] | None] = []
+    errors: list[list[float] | None] = []
+    refs: list[dict[str, Any] | None] = []
+    for i, r in enumerate(outcome.results):
+        j = change_reference(outcome.cases, i)
+        refs.append(None if j is None else {k: outcome.cases[j][k] for k in ("variant", "speed_kmh")})
+        if j is None:
+            changes.append(None)
+            errors.append(None)
+            continue
+        pick = np.arange(r.lives.critical_end.size)
+        end = r.lives.critical_end  # the case's critical end, in both
+        here, there = r.member_damage()[:, :, pick, end], outcome.results[j].member_damage()[:, :, pick, end]
+        controls = [np.array([m.controls for m in row]) for row in r.members]
+        change, se, _ = paired_change(here, there, r.assessment.passages_per_year, controls=controls)
+        changes.append([float(v) for v in change])
+        errors.append([float(v) for v in se])
+    return {"change_from": refs, "damage_per_year_change": changes, "damage_per_year_change_se": errors}
 
 
 def _listed(where: list[str], limit: int = 3) -> str:

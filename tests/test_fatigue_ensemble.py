@@ -327,3 +327,31 @@ def test_damages_at_the_top_of_the_float_range_give_no_infinite_life() -> None:
     res = ensemble_lives(d, [1.0], bootstrap=10)
     assert np.isfinite(res.damage_per_passage).all() and res.damage_per_passage[0, 0] == pytest.approx(1.4e308)
     assert res.life_years[0] < 1e-300 and res.prob_top[0] == 1.0
+
+
+def test_a_paired_change_is_the_difference_of_the_means_with_the_members_differences_error() -> None:
+    """Common random numbers: member k of both cases from the same draws, so the change's error is
+    that of the members' differences, far below the two cases' errors combined where they move
+    together; a change may be negative (the damage's fallback for a mean <= 0 is not applied)."""
+    from fatigue.ensemble import paired_change
+
+    rng = np.random.default_rng(11)
+    k = 16
+    base = members(rng, np.array([1e-6, 3e-6, 2e-7]), 1.0, k)[..., 0]  # (1, k, 3)
+    faster = base * 1.05 + 1e-9 * rng.standard_normal(base.shape)  # the same passages, 5 % more
+    slower = 0.9 * base
+    n = np.array([40_000.0])
+    change, se, dof = paired_change(faster, base, n)
+    np.testing.assert_allclose(change, n[0] * (faster[0].mean(axis=0) - base[0].mean(axis=0)), rtol=1e-12)
+    np.testing.assert_allclose(se, n[0] * (faster[0] - base[0]).std(axis=0, ddof=1) / math.sqrt(k), rtol=1e-12)
+    assert np.all(dof == k - 1)
+    own = [ensemble_lives(np.stack([x, x], axis=-1), n, bootstrap=0).damage_per_year_se for x in (faster, base)]
+    assert np.all(se < 0.1 * np.hypot(*own))  # the paired error is a small part of the unpaired one
+    down, _, _ = paired_change(slower, base, n)
+    np.testing.assert_allclose(down, -0.1 * n[0] * base[0].mean(axis=0), rtol=1e-12)
+    # with a control the change follows: exactly linear in it, the change is its intercept, error ~0
+    z = rng.standard_normal(k)
+    linear = base + 1e-7 * z[None, :, None]
+    change_c, se_c, dof_c = paired_change(linear, base, n, controls=[z[:, None]])
+    np.testing.assert_allclose(change_c, 0.0, atol=1e-18)
+    assert np.all(se_c < 1e-15) and dof_c == pytest.approx(np.full(3, k - 2.0))

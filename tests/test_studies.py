@@ -249,5 +249,14 @@ def test_a_study_over_http_on_the_local_pool_and_on_dask(tmp_path: Path) -> None
     local = results["local"]
     for key in ("life_years_ci95", "damage_per_year_dof", "prob_top5"):
         assert len(local[key]) == len(cases) and len(local[key][0]) == len(local["dropper_ids"]), key
+    # the change between the speeds, member by member (common random numbers), with its own error
+    assert local["change_from"] == [None, {"variant": "base", "speed_kmh": 230}]
+    assert local["damage_per_year_change"][0] is None
+    change = np.array(local["damage_per_year_change"][1])
+    own = np.hypot(local["damage_per_year_se"][0], local["damage_per_year_se"][1])
+    np.testing.assert_allclose(
+        change, np.subtract(local["damage_per_year"][1], local["damage_per_year"][0]), rtol=0.5, atol=3 * own.max()
+    )
+    assert np.all(np.array(local["damage_per_year_change_se"][1]) >= 0)
     low, high = local["life_years_ci95"][1][0]
     assert low is None or low <= local["life_years"][1][0] <= (high if high is not None else math.inf)
