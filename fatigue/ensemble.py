@@ -200,16 +200,26 @@ def paired_change(
     the change allowed to be negative), summed as Y is (SE = sqrt(sum_t n_t^2 SE_t^2), the
     degrees of freedom by Welch-Satterthwaite). Where the members' differences scatter less than
     each case's own damage, this error is smaller than the two cases' errors combined."""
-    d = np.asarray(damage, dtype=float) - np.asarray(reference, dtype=float)
-    if d.ndim != 3:
-        raise ValueError(f"damage, reference: must have shape (types, members, droppers), got {d.shape}")
+    a, b = np.asarray(damage, dtype=float), np.asarray(reference, dtype=float)
+    if a.ndim != 3 or a.shape != b.shape:
+        raise ValueError(f"damage, reference: must be two (types, members, droppers) arrays, got {a.shape}, {b.shape}")
+    if a.shape[1] < 2:
+        raise ValueError(f"damage: a change needs at least 2 members for its error, got {a.shape[1]}")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise ValueError("damage, reference: must be finite")
+    d = a - b
     n = np.asarray(passages_per_year, dtype=float)
-    if n.shape != (d.shape[0],):
-        raise ValueError(f"passages_per_year: must be {d.shape[0]} numbers, got {n.shape}")
+    if n.shape != (d.shape[0],) or not np.all(np.isfinite(n)) or np.any(n <= 0):
+        raise ValueError(f"passages_per_year: must be {d.shape[0]} finite numbers > 0, got {n!r}")
+    if controls is not None and len(controls) != d.shape[0]:
+        raise ValueError(f"controls: must be {d.shape[0]} arrays, one per type, got {len(controls)}")
     change = np.zeros(d.shape[2])
     weighted, dofs = [], []
     for t in range(d.shape[0]):
-        c = None if controls is None else np.asarray(controls[t], dtype=float).reshape(d.shape[1], -1)
+        c = None if controls is None else np.asarray(controls[t], dtype=float)
+        if c is not None and c.size and c.shape[0] != d.shape[1]:
+            raise ValueError(f"controls: type {t} must have one row per member ({d.shape[1]}), got {c.shape}")
+        c = None if c is None else c.reshape(d.shape[1], -1)
         mu, se, nu = mean_se_dof(d[t], c if c is not None and c.size else None, nonnegative=False)
         change = change + n[t] * mu
         weighted.append(n[t] * se)

@@ -136,7 +136,7 @@ class SimulationSettings:
     spectral_radius: float = 0.7
     element_length_m: float = 0.5
     contact_stiffness_n_m: float = 50_000.0
-    """The one-sided contact spring [N/m]: part of the validated model (with the 15 kg head a
+    """The one-sided contact spring [N/m]: part of the validated model (with the 7.2 kg head a
     13.3 Hz mode, inside the statistics' 20 Hz band), not a penalty to raise: the EN 50318 ranges
     hold for about 2e4-1e5 N/m only (contact loss from 1e5; docs/catenary.md, *Contact stiffness
     and convergence*)."""

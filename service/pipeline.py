@@ -63,7 +63,9 @@ def dropper_rows(r: AssessmentResult) -> list[dict[str, Any]]:
     min_force = np.min([m.min_force_n for m in members], axis=0)
     fem_max = np.max([m.fem_max_force_n for m in members], axis=0)
     fem_min = np.min([m.fem_min_force_n for m in members], axis=0)
-    slack = np.mean([m.slack_time_s for m in members], axis=0)
+    # per passage of the traffic: each type's members' mean, weighted by its passages (as damage_per_passage)
+    slack = sum(n * np.mean([m.slack_time_s for m in row], axis=0) for n, row in zip(n_year, r.members, strict=True))
+    slack = slack / total
     rows = []
     for j, did in enumerate(r.ids):
         life = lv.life_years[j]

@@ -1015,7 +1015,10 @@ class DropperRow(DropperLife):
         description="Finite-element model (the dropper as a slack-able spring), lowest over the members [N]"
     )
     fem_max_force_n: float = Field(description="Finite-element model, highest over the members [N]")
-    slack_time_s: float = Field(description="Mean time the FEM dropper spends slack in a passage")
+    slack_time_s: float = Field(
+        description="Mean time the FEM dropper spends slack in a passage (of the traffic: the types weighted by "
+        "their passages)"
+    )
     remaining: RemainingLifeOut | None = Field(
         None, description="With in_service: the consumed damage and the remaining life"
     )
@@ -1306,13 +1309,17 @@ class StudyResult(BaseModel):
     )
     damage_per_year_change: list[list[float] | None] = Field(
         default_factory=list,
-        description="Each dropper's change of expected damage per year from change_from's case (null: the reference "
-        "itself). The cases share their members' random draws, so the change is known to its own, smaller error:",
+        description="Each dropper's change of expected damage per year from change_from's case: the difference of "
+        "the two cases' damage_per_year (null: the reference itself)",
     )
     damage_per_year_change_se: list[list[float] | None] = Field(
         default_factory=list,
-        description="the standard error of the members' differences (docs/lives.md), at most the two cases' own "
-        "errors combined where the members move together",
+        description="Its standard error, from the members' differences: every case of a study shares its members' "
+        "random draws, so this is usually below the two cases' errors combined (much below for near cases; about "
+        "equal 50 km/h apart: docs/lives.md)",
+    )
+    damage_per_year_change_dof: list[list[float] | None] = Field(
+        default_factory=list, description="That error's degrees of freedom"
     )
     curve: dict[str, Any] | None = Field(None, description="The S-N curve: name, illustrative, amplitude_unit")
     warnings: list[str] = Field(default_factory=list, description="What to keep in mind reading these figures")

@@ -261,9 +261,10 @@ class StudyOutcome:
 
 def run_study(req: StudyRequest, executor: Executor, report: Callable[[str, float], None] = _quiet) -> StudyOutcome:
     """Every case (variant x speed) is an ensemble of passages like an assessment's: its members
-    are independent tasks on the executor, all submitted at once. The members of cases that
-    differ only in speed share their random draws (the type's name and the member number set
-    them), so the differences between speeds are not blurred by independent noise."""
+    are independent tasks on the executor, all submitted at once. Every case's members share
+    their random draws (the seed, the type's name and the member number set them, not the speed
+    or the variant), so a change between cases is known to the error of the members' differences
+    (:func:`paired_changes`)."""
     cases = case_requests(req)
     assessments = [assessment_from_request(c[2]) for c in cases]
     report("members", 0.0)
@@ -379,6 +380,7 @@ def paired_changes(outcome: StudyOutcome) -> dict[str, Any]:
     errors say (:func:`fatigue.ensemble.paired_change`)."""
     changes: list[list[float] | None] = []
     errors: list[list[float] | None] = []
+    dofs: list[list[float] | None] = []
     refs: list[dict[str, Any] | None] = []
     for i, r in enumerate(outcome.results):
         j = change_reference(outcome.cases, i)
@@ -386,15 +388,24 @@ def paired_changes(outcome: StudyOutcome) -> dict[str, Any]:
         if j is None:
             changes.append(None)
             errors.append(None)
+            dofs.append(None)
             continue
+        ref = outcome.results[j]
         pick = np.arange(r.lives.critical_end.size)
-        end = r.lives.critical_end  # the case's critical end, in both
-        here, there = r.member_damage()[:, :, pick, end], outcome.results[j].member_damage()[:, :, pick, end]
+        # each case at its own critical end, as its damage_per_year: the change is their difference
+        here = r.member_damage()[:, :, pick, r.lives.critical_end]
+        there = ref.member_damage()[:, :, pick, ref.lives.critical_end]
         controls = [np.array([m.controls for m in row]) for row in r.members]
-        change, se, _ = paired_change(here, there, r.assessment.passages_per_year, controls=controls)
+        change, se, dof = paired_change(here, there, r.assessment.passages_per_year, controls=controls)
         changes.append([float(v) for v in change])
         errors.append([float(v) for v in se])
-    return {"change_from": refs, "damage_per_year_change": changes, "damage_per_year_change_se": errors}
+        dofs.append([float(v) for v in dof])
+    return {
+        "change_from": refs,
+        "damage_per_year_change": changes,
+        "damage_per_year_change_se": errors,
+        "damage_per_year_change_dof": dofs,
+    }
 
 
 def _listed(where: list[str], limit: int = 3) -> str:

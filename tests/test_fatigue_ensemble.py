@@ -354,4 +354,19 @@ def test_a_paired_change_is_the_difference_of_the_means_with_the_members_differe
     linear = base + 1e-7 * z[None, :, None]
     change_c, se_c, dof_c = paired_change(linear, base, n, controls=[z[:, None]])
     np.testing.assert_allclose(change_c, 0.0, atol=1e-18)
+    # a negative change whose members' plain mean is positive (the controls' draws lopsided) is the
+    # regression's: a damage's fallback to the plain mean (it cannot be negative) is not applied
+    lopsided = np.abs(z) + 0.2
+    shifted = base + (-1e-8 + 1e-7 * lopsided)[None, :, None]
+    assert np.all((shifted - base)[0].mean(axis=0) > 0)
+    down_c, _, _ = paired_change(shifted, base, n, controls=[lopsided[:, None] - 0.0])
+    np.testing.assert_allclose(down_c, n[0] * -1e-8, rtol=1e-6)
+    with pytest.raises(ValueError, match=r"^damage, reference: must be two"):
+        paired_change(base[:, :, :1], base, n)
+    with pytest.raises(ValueError, match=r"^damage: a change needs at least 2 members"):
+        paired_change(base[:, :1], base[:, :1], n)
+    with pytest.raises(ValueError, match=r"^passages_per_year"):
+        paired_change(base, base, [-1.0])
+    with pytest.raises(ValueError, match=r"^controls: type 0 must have one row per member"):
+        paired_change(base, base, n, controls=[z[:3, None]])
     assert np.all(se_c < 1e-15) and dof_c == pytest.approx(np.full(3, k - 2.0))

@@ -174,8 +174,13 @@ def test_the_json_histories_are_decimated_to_max_points(finished: tuple[TestClie
     assert [s["x_m"] for s in small["supports"]] == [0.0, 60.0, 120.0, 180.0, 240.0]
     default = c.get(f"/v1/simulations/{job}/histories").json()  # options.max_points, 2000
     assert len(default["time_s"]) <= 2000 and default["step"] == -(-n // 2000)
-    again = c.get(f"/v1/simulations/{job}/histories", headers={"If-None-Match": r.headers["etag"]})
+    again = c.get(
+        f"/v1/simulations/{job}/histories", params={"max_points": 100}, headers={"If-None-Match": r.headers["etag"]}
+    )
     assert again.status_code == 304
+    # another resolution is another answer: the tag of 100 points does not validate it (it did)
+    other = c.get(f"/v1/simulations/{job}/histories", headers={"If-None-Match": r.headers["etag"]})
+    assert other.status_code == 200 and other.headers["etag"] != r.headers["etag"]
     assert c.get(f"/v1/simulations/{job}/histories", params={"max_points": 5}).status_code == 422
     assert c.get(f"/v1/simulations/{job}/histories", params={"name": "nonsense"}).status_code == 422
     # the points are samples and lose the peaks between them; the envelope keeps every bucket's extremes

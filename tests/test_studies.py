@@ -28,6 +28,13 @@ STUDY: dict[str, Any] = {
 }
 
 
+def test_a_cases_change_is_taken_from_the_base_at_its_speed_or_the_bases_first_speed() -> None:
+    from service.studies import change_reference
+
+    cases = [{"variant": v, "speed_kmh": s} for v in ("base", "stiff") for s in (230, 300)]
+    assert [change_reference(cases, i) for i in range(4)] == [None, 0, 0, 1]
+
+
 def test_cases_cross_variants_and_speeds() -> None:
     req = StudyRequest.model_validate(
         {
@@ -253,10 +260,9 @@ def test_a_study_over_http_on_the_local_pool_and_on_dask(tmp_path: Path) -> None
     assert local["change_from"] == [None, {"variant": "base", "speed_kmh": 230}]
     assert local["damage_per_year_change"][0] is None
     change = np.array(local["damage_per_year_change"][1])
-    own = np.hypot(local["damage_per_year_se"][0], local["damage_per_year_se"][1])
-    np.testing.assert_allclose(
-        change, np.subtract(local["damage_per_year"][1], local["damage_per_year"][0]), rtol=0.5, atol=3 * own.max()
-    )
+    difference = np.subtract(local["damage_per_year"][1], local["damage_per_year"][0])
+    np.testing.assert_allclose(change, difference, rtol=1e-9, atol=1e-15 * np.abs(difference).max())
     assert np.all(np.array(local["damage_per_year_change_se"][1]) >= 0)
+    assert len(local["damage_per_year_change_dof"][1]) == len(local["dropper_ids"])
     low, high = local["life_years_ci95"][1][0]
     assert low is None or low <= local["life_years"][1][0] <= (high if high is not None else math.inf)

@@ -280,8 +280,10 @@ def _dropper_index(store: JobStore, job_id: str, dropper_id: str) -> int:
     "0.5 ms of its multibody window) as CSV",
     description="The samples the multibody model outputs, every 0.5 ms over the dropper's window. Its rainflow "
     "count uses more: both extremes of every interval (no peak between samples is lost) and the FEM force outside "
-    "the window, so counting these samples again gives a slightly smaller damage (about 2 % on 7-1 of the "
-    "reference line); cycles.csv holds the cycles the damage comes from.",
+    "the window, so counting these samples again gives a smaller damage: about 2 % on 7-1 of the reference line, "
+    "but tens of per cent where the window covers a small part of the passage (a 4-span test: median 3 %, up to "
+    "88 %; nearly all of it the FEM force outside the window, in arrays.npz). cycles.csv holds the cycles the "
+    "damage comes from: count those.",
     response_class=Response,
     responses=jobs.CSV_RESPONSE,
 )

@@ -206,8 +206,13 @@ def client_has(request: Request, tag: str) -> bool:
 
 
 def cached(request: Request, response: Response, job: JobRecord) -> Response | None:
-    """Set ETag and Cache-Control for a finished job's result; a 304 when the client has it."""
-    headers = cache_headers(job)
+    """Set ETag and Cache-Control for a finished job's result; a 304 when the client has it. The
+    tag names what was asked for too (the route's path and query: a dropper's detail, its
+    max_points), so one answer's tag never validates another's."""
+    part = request.url.path.rsplit(job.id, 1)[-1].strip("/")
+    query = "&".join(f"{k}={v}" for k, v in sorted(request.query_params.multi_items()))
+    asked = hashlib.sha256(f"{part}?{query}".encode()).hexdigest()[:12] if part or query else ""
+    headers = cache_headers(job, asked)
     if client_has(request, headers["ETag"]):
         return Response(status_code=304, headers=headers)
     response.headers.update(headers)
