@@ -367,6 +367,10 @@ class RangeMeanMatrix:
     mean_edges: FloatArray
 
 
+MAX_BINS = 10_000
+"""The most bins on an axis of a range-mean matrix (10^5 x 10^5 asked for 75 GiB)."""
+
+
 def range_mean_matrix(
     cycles: Cycles,
     range_bins: int | ArrayLike = 20,
@@ -384,8 +388,8 @@ def range_mean_matrix(
         ("mean_bins", mean_bins, cycles.means),
     ):
         if isinstance(spec, int | np.integer) and not isinstance(spec, bool):
-            if spec < 1:
-                raise ValueError(f"{name}: number of bins must be >= 1, got {spec}")
+            if not 1 <= spec <= MAX_BINS:
+                raise ValueError(f"{name}: number of bins must be in [1, {MAX_BINS}], got {spec}")
             bins.append(int(spec))
             continue
         edges = as_float_1d(name, spec)

@@ -228,6 +228,11 @@ def paired_change(
     return change, np.sqrt(np.sum(w**2, axis=0)), combined_degrees_of_freedom(w, np.array(dofs))
 
 
+MAX_BOOTSTRAP = 100_000
+"""The most bootstrap resamples (each a pass over the members of every type): 2000 by default;
+10^9 was accepted and ran until stopped."""
+
+
 def ensemble_lives(
     damage: ArrayLike,
     passages_per_year: ArrayLike,
@@ -268,9 +273,11 @@ def ensemble_lives(
             )
         xi = [c.reshape(k, -1) if c.size else np.zeros((k, 0)) for c in arrays]
     gamma = check_at_least("safety_factor_life", safety_factor_life, 1.0)
-    for name, value, least in (("top", top, 1), ("bootstrap", bootstrap, 0)):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:
-            raise ValueError(f"{name}: must be an integer >= {least}, got {value!r}")
+    for name, value, least, most in (("top", top, 1, 10**9), ("bootstrap", bootstrap, 0, MAX_BOOTSTRAP)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or not least <= value <= most:
+            raise ValueError(f"{name}: must be an integer in [{least}, {most}], got {value!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed: must be an integer >= 0, got {seed!r}")
     top, bootstrap = int(top), int(bootstrap)
     ok = np.ones(n_drop, dtype=bool) if eligible is None else np.asarray(eligible, dtype=bool)
     if ok.shape != (n_drop,):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -26,7 +27,7 @@ import numpy as np
 
 from .dynamics import CatenaryResult, SimulationSettings, simulate
 from .fe import FloatArray
-from .line import require, require_finite
+from .line import is_real, require, require_finite
 from .pantograph import Train
 from .presets import EN50318_LINE, EN50318_PANTOGRAPH
 
@@ -143,7 +144,15 @@ class ContactForceFilter:
 
     def apply(self, signal: FloatArray, dt_s: float) -> FloatArray:
         """The filtered signal (same length), sampled at ``dt_s``."""
-        signal = np.asarray(signal, dtype=np.float64)
+        require(is_real(dt_s) and math.isfinite(dt_s) and dt_s > 0, "dt_s", f"must be a time step > 0 s, got {dt_s!r}")
+        try:
+            signal = np.asarray(signal, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError("signal: must be a 1-D array of numbers") from None
+        require(
+            signal.ndim == 1 and signal.size > 0, "signal", f"must be a non-empty 1-D array, got shape {signal.shape}"
+        )
+        require(bool(np.isfinite(signal).all()), "signal", "must be finite (no NaN or inf)")
         if self.kind == "none":
             return signal.copy()
         if self.kind == "ideal":

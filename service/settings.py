@@ -39,12 +39,16 @@ def _usable_cpus() -> int:
     return max(1, n)
 
 
+ENV_PREFIX = "DROPPERLIFE_"
+"""The prefix of every setting's environment variable."""
+
+
 class Settings(BaseSettings):
     """Embedded defaults need no setup: a local process pool and SQLite under ``data_dir``."""
 
     # an error never shows the value it refuses: a key list's secrets would reach the log
     model_config = SettingsConfigDict(
-        env_prefix="DROPPERLIFE_", env_file=None, extra="ignore", hide_input_in_errors=True
+        env_prefix=ENV_PREFIX, env_file=None, extra="ignore", hide_input_in_errors=True
     )
 
     data_dir: Path = Field(Path("data"), description="Job database and result files")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 import pytest
@@ -24,6 +25,24 @@ from models.en50318 import (
 
 CONVERGED = SimulationSettings(time_step_s=0.75e-3, element_length_m=0.5)
 """The settings the benchmark uses; halving either changes every statistic by < 2 %."""
+
+
+@pytest.mark.parametrize(
+    ("signal", "dt_s", "field"),
+    [
+        (np.ones(10), 0.0, "dt_s"),  # was ZeroDivisionError
+        (np.ones(10), "x", "dt_s"),
+        (np.ones(10), float("nan"), "dt_s"),  # was an unfiltered answer
+        (np.ones((2, 3)), 1e-3, "signal"),  # was IndexError
+        (np.array([]), 1e-3, "signal"),
+        (np.array([1.0, np.nan]), 1e-3, "signal"),  # was NaN out
+    ],
+)
+def test_a_filter_is_refused_what_is_no_signal_or_step(signal: Any, dt_s: Any, field: str) -> None:
+    from models.en50318 import ContactForceFilter
+
+    with pytest.raises(ValueError, match=rf"^{field}: "):
+        ContactForceFilter().apply(signal, dt_s)
 
 
 def test_a_sections_end_samples_count_whatever_the_positions_round_off() -> None:

@@ -120,7 +120,23 @@ CASES: list[tuple[str, Callable[[], object]]] = [
     ("means", lambda: assess_cycles([10.0], [np.inf], [1.0], curve=LOAD)),
     ("means", lambda: assess_cycles([10.0], None, [1.0], curve=LOAD, mean_stress="swt")),  # it would do nothing
     ("residue", lambda: Cycles([1.0], [0.0], [1.0], "whatever")),  # type: ignore[arg-type]
+    # sizes that ran until stopped or asked for 75 GiB
+    ("bootstrap", lambda: _lives(bootstrap=10**9)),
+    ("seed", lambda: _lives(seed="a")),
+    ("range_bins", lambda: _matrix(10**5)),
 ]
+
+
+def _lives(**kw: Any) -> object:
+    from fatigue.ensemble import ensemble_lives
+
+    return ensemble_lives(np.ones((1, 3, 2, 2)), [1.0], **kw)
+
+
+def _matrix(bins: int) -> object:
+    from fatigue.counting import range_mean_matrix
+
+    return range_mean_matrix(count_cycles(F, "half"), bins, 10)
 
 
 @pytest.mark.parametrize(("field", "make"), CASES, ids=[f"{f}-{i}" for i, (f, _) in enumerate(CASES)])

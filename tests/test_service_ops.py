@@ -409,3 +409,29 @@ def test_the_stage_durations_only_grow_a_purge_does_not_take_them_back(tmp_path:
         assert after[("dropperlife_stage_duration_seconds_sum", stage)] == 2.5
         assert not store.finish(job["id"], attempt, "succeeded", timings={"members": 9.0})  # gone: no double count
         assert samples(c.get("/metrics").text)[("dropperlife_stage_duration_seconds_count", stage)] == 1
+
+
+@pytest.mark.parametrize(
+    ("env", "said"),
+    [
+        ({"DROPPERLIFE_PORT": "abc"}, "DROPPERLIFE_PORT: "),
+        ({"DROPPERLIFE_WORKERS": "0"}, "DROPPERLIFE_WORKERS: "),
+        ({"DROPPERLIFE_API_KEYS": ",,"}, "DROPPERLIFE_API_KEYS: is set but holds no key"),
+    ],
+)
+def test_a_setting_that_cannot_be_read_ends_the_server_with_one_line_naming_it(
+    tmp_path: Path, env: dict[str, str], said: str
+) -> None:
+    """It was a 20-line pydantic traceback naming the field (port), not the variable."""
+    import os
+    import subprocess
+    import sys
+
+    run = subprocess.run(
+        [sys.executable, "-m", "service"],
+        env={**os.environ, "DROPPERLIFE_DATA_DIR": str(tmp_path), **env},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert run.returncode == 2 and run.stderr.startswith(said) and "Traceback" not in run.stderr, run.stderr
