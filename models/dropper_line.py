@@ -731,6 +731,10 @@ def plot_comparison(
     plt.close(fig)
 
 
+MIN_CLI_SPEED_KMH = 20.0
+"""The slowest train the command simulates (108 s of passage, 108 000 steps)."""
+
+
 def main(argv: list[str] | None = None) -> int:
     from .en50318 import run_reference
     from .presets import EN50318_LINE
@@ -744,6 +748,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rigid", action="store_true", help="clamps follow the FEM rigidly (no wire compliance)")
     parser.add_argument("--json", action="store_true", help="print the comparison as JSON")
     args = parser.parse_args(argv)
+    if 0 < args.speed < MIN_CLI_SPEED_KMH:  # 0, negative, NaN: run_reference names them
+        parser.error(
+            f"--speed {args.speed:g}: below {MIN_CLI_SPEED_KMH:g} km/h the passage of the 600 m line takes more "
+            "steps than the command runs (1 km/h: 2.2 million, and GBs)"
+        )
+    n_droppers = EN50318_LINE.n_spans * len(EN50318_LINE.dropper_positions_m)
+    if not 0 <= args.dropper < n_droppers:  # before the passage is simulated
+        parser.error(f"--dropper: 0..{n_droppers - 1} (the EN 50318 line's droppers)")
+    out = args.out
+    if out.is_dir() or not out.parent.is_dir() or out.suffix.lower() != ".png":
+        parser.error(f"--out {out}: must be a .png file in an existing directory")
     try:
         catenary, _ = run_reference(args.speed)
     except ValueError as exc:  # a speed the line cannot take (km/h here, as given)

@@ -346,13 +346,27 @@ def format_table(rep: dict[str, object]) -> str:
     return "\n".join(lines)
 
 
+CLI_MAX_STEPS = 1_000_000
+"""The most time steps the command takes (0.6 us steps asked for 10 GiB); the service's own limit
+is DROPPERLIFE_MAX_TIME_STEPS."""
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m models.en50318", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m models.en50318",
+        description=__doc__.split("\n")[0],
+        epilog="exit status: 0 every statistic inside its range, 1 one outside, 2 a usage error",
+    )
     parser.add_argument("--speed", type=int, default=300, choices=sorted(REFERENCE_RANGES), help="km/h")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--time-step", type=float, default=SimulationSettings.time_step_s, help="s")
     parser.add_argument("--element-length", type=float, default=SimulationSettings.element_length_m, help="m")
-    parser.add_argument("--spectral-radius", type=float, default=SimulationSettings.spectral_radius)
+    parser.add_argument(
+        "--spectral-radius",
+        type=float,
+        default=SimulationSettings.spectral_radius,
+        help="generalized-alpha rho_inf in [0, 1] (1: no numerical damping)",
+    )
     args = parser.parse_args(argv)
     try:
         settings = SimulationSettings(
@@ -362,7 +376,16 @@ def main(argv: list[str] | None = None) -> int:
         )
     except ValueError as exc:
         parser.error(str(exc))
-    rep = report(args.speed, settings)
+    steps = EN50318_LINE.length_m / (args.speed / 3.6) / settings.time_step_s
+    if steps > CLI_MAX_STEPS:
+        parser.error(
+            f"--time-step: {steps:.0f} steps for the passage exceed {CLI_MAX_STEPS} (a step of at least "
+            f"{EN50318_LINE.length_m / (args.speed / 3.6) / CLI_MAX_STEPS:.2g} s)"
+        )
+    try:
+        rep = report(args.speed, settings)
+    except ValueError as exc:  # e.g. an element longer than a span
+        parser.error(str(exc))
     print(json.dumps(rep) if args.json else format_table(rep))
     return 0 if rep["pass"] else 1
 

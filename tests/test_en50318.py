@@ -261,3 +261,26 @@ def test_the_table_flags_each_statistic_as_the_check_does() -> None:
     rows = {line[:38].strip(): line.split()[-1] for line in format_table(rep).splitlines()[2:-1]}
     assert rows["standard deviation [N]"] == "NO" and list(rows.values()).count("NO") == 1
     assert format_table(rep).splitlines()[-1].startswith("result: FAIL")
+
+
+@pytest.mark.parametrize(
+    ("module", "argv", "said"),
+    [
+        ("models.en50318", ["--time-step", "1e-6"], "--time-step: 7200000 steps"),  # was 10 GiB asked for
+        ("models.en50318", ["--element-length", "100"], "element_length_m: 100.0 m is longer than a span"),
+        ("models.dropper_line", ["--speed", "1", "--out", "x.png"], "--speed 1: below 20 km/h"),  # ran to 2.9 GB
+        ("models.dropper_line", ["--dropper", "95", "--out", "x.png"], "--dropper: 0..89"),  # after the passage
+        ("models.dropper_line", ["--out", "/nonexistent/x.png"], "must be a .png file in an existing directory"),
+        ("models.dropper_line", ["--out", "x.txt"], "must be a .png file"),  # after the passage, a traceback
+    ],
+)
+def test_a_commands_bad_argument_is_a_usage_error_before_any_run(
+    module: str, argv: list[str], said: str, capsys: pytest.CaptureFixture[str], tmp_path: Any, monkeypatch: Any
+) -> None:
+    import importlib
+
+    monkeypatch.chdir(tmp_path)
+    main = importlib.import_module(module).main
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2 and said in capsys.readouterr().err
