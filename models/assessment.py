@@ -226,7 +226,12 @@ class InService:
 
     def __post_init__(self) -> None:
         require_non_negative(self.years, "years")
-        pairs = []
+        require(
+            isinstance(self.consumed_damage, tuple | list),
+            "consumed_damage",
+            f"must be a tuple of (dropper id, damage) pairs, got {type(self.consumed_damage).__name__}",
+        )
+        pairs: list[tuple[str, float]] = []
         for i, pair in enumerate(self.consumed_damage):
             ok = isinstance(pair, tuple | list) and len(pair) == 2 and isinstance(pair[0], str)
             require(ok, f"consumed_damage[{i}]", f"must be a (dropper id, damage) pair, got {pair!r}")
@@ -235,6 +240,11 @@ class InService:
                 is_real(value),
                 f"consumed_damage[{i}]",
                 f"the damage must be a number, got {value!r}",
+            )
+            require(
+                pair[0] not in [p[0] for p in pairs],
+                f"consumed_damage[{i}]",
+                f"dropper {pair[0]!r} is given twice (which damage would count?)",
             )
             pairs.append((pair[0], float(value)))
         object.__setattr__(self, "consumed_damage", tuple(pairs))

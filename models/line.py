@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -117,6 +117,14 @@ class SteadyArm:
         require_at_most(self.vertical_stiffness_n_m, MAX_SUPPORT_STIFFNESS_N_M, "steady_arm.vertical_stiffness_n_m")
 
 
+def positions_tuple(value: object, name: str) -> tuple[Any, ...]:
+    """A tuple of the positions given as a tuple, list or 1-D array (``ValueError`` naming ``name``
+    for anything else: None, a number, a 0-d array, a dict)."""
+    ok = isinstance(value, tuple | list) or (isinstance(value, np.ndarray) and value.ndim == 1)
+    require(ok, name, f"must be a sequence of positions [m], got {value!r}")
+    return tuple(value)  # type: ignore[arg-type]
+
+
 def check_dropper_layout(length_m: float, positions_m: tuple[float, ...], name: str) -> tuple[float, ...]:
     """Dropper positions from a span's first support: finite, at least MIN_DROPPER_GAP_M from the
     supports and from each other, increasing. Returns them as floats."""
@@ -151,7 +159,8 @@ class Span:
     def __post_init__(self) -> None:
         require_positive(self.length_m, "length_m")
         require_at_most(self.length_m, MAX_SPAN_LENGTH_M, "length_m")
-        positions = check_dropper_layout(self.length_m, tuple(self.dropper_positions_m), "dropper_positions_m")
+        given = positions_tuple(self.dropper_positions_m, "dropper_positions_m")
+        positions = check_dropper_layout(self.length_m, given, "dropper_positions_m")
         object.__setattr__(self, "dropper_positions_m", positions)
         require_non_negative(self.contact_wire_presag_m, "contact_wire_presag_m")
         object.__setattr__(self, "length_m", float(self.length_m))
@@ -192,9 +201,10 @@ class StitchWire:
         require_at_most(self.tension_n, MAX_TENSION_N, "stitch_wire.tension_n")
         require_positive(self.mass_per_length_kg_m, "stitch_wire.mass_per_length_kg_m")
         require_at_most(self.mass_per_length_kg_m, MAX_MASS_PER_LENGTH_KG_M, "stitch_wire.mass_per_length_kg_m")
-        for i, p in enumerate(self.dropper_positions_m):
+        given = positions_tuple(self.dropper_positions_m, "stitch_wire.dropper_positions_m")
+        for i, p in enumerate(given):
             require_finite(p, f"stitch_wire.dropper_positions_m[{i}]")
-        positions = tuple(float(p) for p in self.dropper_positions_m)
+        positions = tuple(float(p) for p in given)
         object.__setattr__(self, "dropper_positions_m", positions)
         gap, half = MIN_DROPPER_GAP_M, 0.5 * float(self.length_m)
         for i, p in enumerate(positions):
@@ -289,12 +299,8 @@ class Line:
             "stitch_wire",
             f"must be a StitchWire or None, got {self.stitch_wire!r}",
         )
-        require(
-            isinstance(self.dropper_positions_m, tuple | list | np.ndarray),
-            "dropper_positions_m",
-            f"must be a sequence of positions [m], got {self.dropper_positions_m!r}",
-        )
-        positions = check_dropper_layout(self.span_length_m, tuple(self.dropper_positions_m), "dropper_positions_m")
+        given = positions_tuple(self.dropper_positions_m, "dropper_positions_m")
+        positions = check_dropper_layout(self.span_length_m, given, "dropper_positions_m")
         object.__setattr__(self, "dropper_positions_m", positions)
         require_positive(self.system_height_m, "system_height_m")
         require_at_most(self.system_height_m, MAX_SYSTEM_HEIGHT_M, "system_height_m")

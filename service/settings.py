@@ -47,9 +47,7 @@ class Settings(BaseSettings):
     """Embedded defaults need no setup: a local process pool and SQLite under ``data_dir``."""
 
     # an error never shows the value it refuses: a key list's secrets would reach the log
-    model_config = SettingsConfigDict(
-        env_prefix=ENV_PREFIX, env_file=None, extra="ignore", hide_input_in_errors=True
-    )
+    model_config = SettingsConfigDict(env_prefix=ENV_PREFIX, env_file=None, extra="ignore", hide_input_in_errors=True)
 
     data_dir: Path = Field(Path("data"), description="Job database and result files")
     host: str = Field("127.0.0.1", description="Address the server listens on")

@@ -113,6 +113,9 @@ def test_bad_layouts_are_refused_by_name(changes: dict[str, object], field: str)
         ({"dropper_positions_m": (4.0, 61.0)}, r"dropper_positions_m\[1\]"),  # span shorter than the layout
         ({"dropper_positions_m": (float("nan"),)}, r"dropper_positions_m\[0\]"),
         ({"contact_wire_presag_m": -0.01}, "contact_wire_presag_m"),
+        ({"dropper_positions_m": None}, "^dropper_positions_m: must be a sequence"),  # were TypeErrors
+        ({"dropper_positions_m": 30.0}, "^dropper_positions_m: must be a sequence"),
+        ({"dropper_positions_m": {30.0: 1}}, "^dropper_positions_m: must be a sequence"),  # was read as ()
     ],
 )
 def test_bad_spans_are_refused_by_name(kwargs: dict[str, object], field: str) -> None:

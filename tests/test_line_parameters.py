@@ -187,6 +187,10 @@ def test_the_python_api_names_a_wrong_type_or_value() -> None:
         InService(years=1.0, consumed_damage=(("2-1", "x"),))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^consumed_damage\[0\]: must be a \(dropper id, damage\) pair"):
         InService(years=1.0, consumed_damage=({"2-1": 0.1},))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^consumed_damage: must be a tuple"):  # a dict was read as ()
+        InService(years=1.0, consumed_damage={"2-1": 0.1})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^consumed_damage\[1\]: dropper '2-1' is given twice"):
+        InService(years=1.0, consumed_damage=(("2-1", 0.1), ("2-1", 0.2)))
 
 
 def test_the_dropper_and_fatigue_entry_points_name_a_wrong_type() -> None:
