@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import stdtrit
 
-from ._validation import check_at_least
+from ._validation import check_at_least, check_finite
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -422,8 +422,8 @@ def remaining_life(
     y = np.asarray(damage_per_year, dtype=float)
     if y.ndim != 1 or not np.all(np.isfinite(y)) or np.any(y < 0):
         raise ValueError("damage_per_year: must be a 1-D array of finite numbers >= 0")
-    years = float(years_in_service)
-    if not math.isfinite(years) or years < 0:
+    years = check_finite("years_in_service", years_in_service)
+    if years < 0:
         raise ValueError(f"years_in_service: must be a finite number >= 0, got {years_in_service!r}")
     gamma = check_at_least("safety_factor_life", safety_factor_life, 1.0)
     consumed = years * y
@@ -440,8 +440,6 @@ def remaining_life(
         remaining = np.where(y > 0, left / np.maximum(y, 1e-300), np.where(left > 0, math.inf, 0.0))
     due = None
     if reference_year is not None:
-        ref = float(reference_year)
-        if not math.isfinite(ref):
-            raise ValueError(f"reference_year: must be finite, got {reference_year!r}")
+        ref = check_finite("reference_year", reference_year)
         due = ref + remaining
     return RemainingLife(consumed, allowed, remaining, due)

@@ -128,6 +128,11 @@ def window_lengths_m(line: Line, speed_m_s: float) -> tuple[float, float]:
     return length, length
 
 
+MAX_CONTACT_STIFFNESS_N_M = 1.0e7
+"""The stiffest contact spring taken [N/m] (a bound of plausibility: 1e308 left the contact
+problem unsettled, a RuntimeError mid-run; 1e7, 200 times the validated 50 000, runs)."""
+
+
 @dataclass(frozen=True)
 class SimulationSettings:
     """Numerical settings of a catenary run (SI units)."""
@@ -173,6 +178,12 @@ class SimulationSettings:
         GeneralizedAlpha(self.spectral_radius)
         require_positive(self.element_length_m, "element_length_m")
         require_positive(self.contact_stiffness_n_m, "contact_stiffness_n_m")
+        require(
+            self.contact_stiffness_n_m <= MAX_CONTACT_STIFFNESS_N_M,
+            "contact_stiffness_n_m",
+            f"must be <= {MAX_CONTACT_STIFFNESS_N_M:g} N/m (the validated model takes 50 000; beyond this the contact "
+            f"problem does not settle in a step), got {self.contact_stiffness_n_m:g}",
+        )
         require(
             isinstance(self.skip_quiet_wire, bool | np.bool_),
             "skip_quiet_wire",

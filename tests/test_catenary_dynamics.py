@@ -317,6 +317,7 @@ def test_same_input_gives_the_same_output() -> None:
         ({"spectral_radius": 1.5}, "spectral_radius"),
         ({"element_length_m": -0.5}, "element_length_m"),
         ({"contact_stiffness_n_m": 0.0}, "contact_stiffness_n_m"),
+        ({"contact_stiffness_n_m": 1e308}, "contact_stiffness_n_m"),  # was a RuntimeError mid-run
     ],
 )
 def test_bad_settings_are_refused(kwargs: dict[str, float], field: str) -> None:

@@ -215,6 +215,9 @@ def test_remaining_life_after_years_in_service_and_with_a_measured_consumption()
     assert measured.due_year is None
     with pytest.raises(ValueError, match=r"^years_in_service"):
         remaining_life(y, years_in_service=-1.0)
+    for bad in ("5", True, None):  # were coerced ('5', True) or a TypeError
+        with pytest.raises(ValueError, match=r"^years_in_service: expected a real number"):
+            remaining_life(y, years_in_service=bad)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^consumed_damage"):
         remaining_life(y, consumed_damage=[0.1, -0.1, 0.0, 0.0])
 
