@@ -40,6 +40,13 @@ KEY_NAME = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 """What the part before an entry's first ``=`` must be for the entry to be ``name=secret``."""
 
 
+def _given_name(entry: str) -> tuple[str, str] | None:
+    """(name, what follows its ``=``) of an entry whose part before its first ``=`` is a plain
+    name; None for any other entry (a bare secret)."""
+    name, sep, secret = entry.strip().partition("=")
+    return (name.strip(), secret.strip()) if sep and KEY_NAME.fullmatch(name.strip()) else None
+
+
 def named_keys(entries: list[str], prefix: str = "key") -> list[tuple[str, str]]:
     """(name, secret) of each ``name=secret`` or bare ``secret`` entry (named ``key-`` and the
     first 8 hex digits of its SHA-256). An entry is
@@ -49,9 +56,9 @@ def named_keys(entries: list[str], prefix: str = "key") -> list[tuple[str, str]]
     out = []
     for entry in entries:
         text = entry.strip()
-        name, sep, secret = text.partition("=")
-        if sep and KEY_NAME.fullmatch(name.strip()) and secret.strip().strip("="):
-            out.append((name.strip(), secret.strip()))
+        given = _given_name(text)
+        if given is not None and given[1].strip("="):
+            out.append(given)
         else:  # named by its digest, not its place: removing another key leaves it (and its jobs) its own
             out.append((f"{prefix}-{hashlib.sha256(text.encode()).hexdigest()[:8]}", text))
     return out
@@ -62,10 +69,9 @@ def empty_secret_names(entries: list[str]) -> list[str]:
     'alice=', a key anyone can guess)."""
     out = []
     for entry in entries:
-        text = entry.strip()
-        name, sep, secret = text.partition("=")
-        if sep and KEY_NAME.fullmatch(name.strip()) and not secret.strip().strip("=") and not _is_base64_key(text):
-            out.append(name.strip())
+        given = _given_name(entry)
+        if given is not None and not given[1].strip("=") and not _is_base64_key(entry.strip()):
+            out.append(given[0])
     return out
 
 
@@ -75,17 +81,8 @@ DIGEST_NAME = re.compile(r"(key|admin)-[0-9a-f]{8}")
 
 def digest_like_names(entries: list[str]) -> list[str]:
     """The names given (``name=secret``) in the form of a bare secret's."""
-    out = []
-    for entry in entries:
-        name, sep, secret = entry.strip().partition("=")
-        if (
-            sep
-            and KEY_NAME.fullmatch(name.strip())
-            and secret.strip().strip("=")
-            and DIGEST_NAME.fullmatch(name.strip())
-        ):
-            out.append(name.strip())
-    return out
+    given = [_given_name(entry) for entry in entries]
+    return [g[0] for g in given if g is not None and g[1].strip("=") and DIGEST_NAME.fullmatch(g[0])]
 
 
 MIN_BASE64_KEY_CHARS = 16

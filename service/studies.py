@@ -32,6 +32,7 @@ from .pipeline import (
     SE_WARNING_SHARE,
     bending_warning,
     dropper_rows,
+    finite_or_none,
     largest_relative_se,
     short_line_warning,
     slack_warning,
@@ -337,7 +338,7 @@ def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
         )
 
     def table(values: npt.NDArray[np.float64]) -> list[list[float | None]]:
-        return [[None if not math.isfinite(v) else float(v) for v in row] for row in values]
+        return [[finite_or_none(v) for v in row] for row in values]
 
     return {
         "cases": cases,
@@ -351,10 +352,7 @@ def study_summary(outcome: StudyOutcome) -> dict[str, Any]:
         "damage_per_year": [[float(v) for v in r.lives.damage_per_year] for r in outcome.results],
         "damage_per_year_se": [[float(v) for v in r.lives.damage_per_year_se] for r in outcome.results],
         "damage_per_year_dof": table(np.array([r.lives.damage_per_year_dof for r in outcome.results])),
-        "life_years_ci95": [
-            [[None if not math.isfinite(v) else float(v) for v in pair] for pair in r.lives.life_years_ci95]
-            for r in outcome.results
-        ],
+        "life_years_ci95": [table(r.lives.life_years_ci95) for r in outcome.results],
         "prob_top5": [[float(v) for v in r.lives.prob_top] for r in outcome.results],
         **paired_changes(outcome),
         "variant_positions_m": outcome.variant_positions_m,

@@ -45,26 +45,15 @@ def test_a_filter_is_refused_what_is_no_signal_or_step(signal: Any, dt_s: Any, f
         ContactForceFilter().apply(signal, dt_s)
 
 
-def test_a_sections_end_samples_count_whatever_the_positions_round_off() -> None:
-    """At 300 km/h and 1 ms, v t put the sample at 240 m at 239.99999999999997 and the section
-    [240, 360] m left it out: 1440 samples of the 1441 it holds. A force standing out only there
-    (no filter) must show in the section's maximum, and both ends must count."""
-
+def contact_record(time_s: Any, position_m: Any, force_n: Any, uplift_m: Any, speed_m_s: float) -> Any:
+    """A one-pantograph record of the EN 50318 line's 11 supports and no droppers."""
     from models.dynamics import CatenaryResult
-    from models.en50318 import ContactForceFilter
 
-    dt, v = 1e-3, 300 / 3.6
-    t = np.arange(7201) * dt
-    pos = v * t
-    first = int(np.argmin(np.abs(pos - 240.0)))
-    assert pos[first] < 240.0  # the round-off the section has to take
-    force = np.full(t.size, 100.0)
-    force[first] = 300.0
-    empty = np.zeros((0, t.size))
-    res = CatenaryResult(
-        time_s=t,
-        pantograph_position_m=pos[None],
-        contact_force_n=force[None],
+    empty = np.zeros((0, time_s.size))
+    return CatenaryResult(
+        time_s=time_s,
+        pantograph_position_m=position_m[None],
+        contact_force_n=force_n[None],
         dropper_x_m=np.zeros(0),
         dropper_span=np.zeros(0, np.int64),
         dropper_length_m=np.zeros(0),
@@ -75,11 +64,28 @@ def test_a_sections_end_samples_count_whatever_the_positions_round_off() -> None
         cw_velocity_m_s=empty,
         dropper_force_n=empty,
         support_x_m=np.arange(11) * 60.0,
-        support_uplift_m=np.zeros((11, t.size)),
-        speed_m_s=v,
-        time_step_s=dt,
+        support_uplift_m=uplift_m,
+        speed_m_s=speed_m_s,
+        time_step_s=float(time_s[1] - time_s[0]),
         static_presag_error_m=0.0,
     )
+
+
+def test_a_sections_end_samples_count_whatever_the_positions_round_off() -> None:
+    """At 300 km/h and 1 ms, v t put the sample at 240 m at 239.99999999999997 and the section
+    [240, 360] m left it out: 1440 samples of the 1441 it holds. A force standing out only there
+    (no filter) must show in the section's maximum, and both ends must count."""
+
+    from models.en50318 import ContactForceFilter
+
+    dt, v = 1e-3, 300 / 3.6
+    t = np.arange(7201) * dt
+    pos = v * t
+    first = int(np.argmin(np.abs(pos - 240.0)))
+    assert pos[first] < 240.0  # the round-off the section has to take
+    force = np.full(t.size, 100.0)
+    force[first] = 300.0
+    res = contact_record(t, pos, force, np.zeros((11, t.size)), v)
     stats = evaluate(res, (240.0, 360.0), force_filter=ContactForceFilter("none"))
     assert stats.max_n == 300.0
     assert stats.mean_n == pytest.approx(100.0 + 200.0 / 1441, rel=1e-12)  # 1441 samples, both ends
@@ -135,7 +141,6 @@ def test_ideal_lowpass_keeps_what_is_below_the_cutoff_and_removes_what_is_above(
 
 def test_evaluation_on_a_synthetic_record_gives_the_textbook_statistics() -> None:
     """Mean 115, sinus amplitude 30 below the cut-off: sigma = 30 / sqrt(2), extremes 85 / 145."""
-    from models.dynamics import CatenaryResult
 
     dt = 1e-3
     t = np.arange(10_000) * dt
@@ -143,26 +148,7 @@ def test_evaluation_on_a_synthetic_record_gives_the_textbook_statistics() -> Non
     force = 115.0 + 30.0 * np.sin(2 * np.pi * 2.0 * t)
     uplift = np.zeros((11, t.size))
     uplift[5, 5000] = 0.052
-    empty = np.zeros((0, t.size))
-    res = CatenaryResult(
-        time_s=t,
-        pantograph_position_m=pos[None],
-        contact_force_n=force[None],
-        dropper_x_m=np.zeros(0),
-        dropper_span=np.zeros(0, np.int64),
-        dropper_length_m=np.zeros(0),
-        dropper_static_force_n=np.zeros(0),
-        mw_height_m=empty,
-        mw_velocity_m_s=empty,
-        cw_height_m=empty,
-        cw_velocity_m_s=empty,
-        dropper_force_n=empty,
-        support_x_m=np.arange(11) * 60.0,
-        support_uplift_m=uplift,
-        speed_m_s=60.0,
-        time_step_s=dt,
-        static_presag_error_m=0.0,
-    )
+    res = contact_record(t, pos, force, uplift, 60.0)
     stats = evaluate(res, reference_section_m())
     assert stats.mean_n == pytest.approx(115.0, abs=0.05)
     assert stats.std_n == pytest.approx(30.0 / np.sqrt(2), rel=2e-3)

@@ -56,15 +56,20 @@ def canonical(req: BaseModel, kind: str) -> tuple[str, str]:
     return text, hashlib.sha256(f"{kind}:{text}".encode()).hexdigest()
 
 
+def queue_full(settings: Settings) -> HTTPException:
+    """The 429 of a full queue, with when to retry."""
+    return HTTPException(
+        429,
+        detail=f"the queue is full ({settings.max_queue} jobs, DROPPERLIFE_MAX_QUEUE); retry later",
+        headers={"Retry-After": "30"},
+    )
+
+
 def refuse_when_full(store: JobStore, settings: Settings) -> None:
     """429 before a new request is validated when the queue is full already (a study's statics
     cost 1.4 s before the 429 that :func:`submit` gives); :func:`submit` checks again atomically."""
     if store.count("queued") >= settings.max_queue:
-        raise HTTPException(
-            429,
-            detail=f"the queue is full ({settings.max_queue} jobs, DROPPERLIFE_MAX_QUEUE); retry later",
-            headers={"Retry-After": "30"},
-        )
+        raise queue_full(settings)
 
 
 def submit(
@@ -82,11 +87,7 @@ def submit(
     try:
         job, _ = store.submit(f"{kind[0]}{digest[:23]}", kind, text, digest, max_queued=settings.max_queue, owner=owner)
     except QueueFull:
-        raise HTTPException(
-            429,
-            detail=f"the queue is full ({settings.max_queue} jobs, DROPPERLIFE_MAX_QUEUE); retry later",
-            headers={"Retry-After": "30"},
-        ) from None
+        raise queue_full(settings) from None
     runner.notify()
     response.headers["Location"] = f"{base_path}/{job.id}"
     return job
